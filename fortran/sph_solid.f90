@@ -46,6 +46,9 @@ module sph_solid
   integer(i4), parameter :: record_size = 16
   !> x (3), v (3), volume m / rho, rho, c_s, p / rho^2, S / rho^2 (6)
   real(dp), allocatable, save :: rec(:, :)
+  ! the pair loop's trip count is padded to a multiple of this: 8 doubles fill an AVX-512
+  ! vector (and two AVX2 vectors), so the vectorised loop has no scalar remainder
+  integer(i4), parameter :: simd_pad = 8
 
 contains
 
@@ -80,9 +83,8 @@ contains
     real(dp) :: m11, m22, m33, m12, m13, m23, a11, a12, a13, a21, a22, a23, a31, a32, a33
     real(dp) :: msum(3, 3), asum(3, 3), lmat(3, 3), grad(3, 3), strain(3, 3), rot(3, 3)
     real(dp) :: dsm(3, 3), ax, ay, az, dui, mj, rhoj, trace, shear
-    integer(i4) :: i, ip, j, k, c, a, n_in, max_list
-    integer(i4), allocatable :: j_in(:)
-    real(dp), allocatable :: dx1_in(:), dx2_in(:), dx3_in(:), r2_in(:)
+    integer(i4) :: i, ip, j, k, k0, c, a, n_in, n_list, n_padded, max_list
+    integer(i4), allocatable :: j_in(:), inside(:)
     real(dp) :: t0
     logical :: ok
 
@@ -127,14 +129,13 @@ contains
     grad_norm = -2.0_dp * norm_c / h**5
     eps_h2 = eps_vis * h * h
 
-    !$omp parallel private(j_in, dx1_in, dx2_in, dx3_in, r2_in, xi, vi, rhoi, csi, pi_r, si, &
+    !$omp parallel private(j_in, inside, k0, n_list, n_padded, xi, vi, rhoi, csi, pi_r, si, &
     !$omp   m11, m22, m33, m12, m13, m23, a11, a12, a13, a21, a22, a23, a31, a32, a33, &
     !$omp   ax, ay, az, dui, dx1, dx2, dx3, dv1, dv2, dv3, gw1, gw2, gw3, r2, g, vol, mj, rhoj, vg, &
     !$omp   vdx, muij, pij, pfac, sj1, sj2, sj3, sj4, sj5, sj6, n_in, &
     !$omp   msum, asum, lmat, grad, strain, rot, dsm, trace, shear, i, j, k, c, a, ok)
-    ! one slot more than the longest list: the packing stores before it counts
-    allocate(j_in(max_list + 1), dx1_in(max_list + 1), dx2_in(max_list + 1), dx3_in(max_list + 1), &
-             r2_in(max_list + 1))
+    ! room for the longest list and its padding (the compress stores before it counts)
+    allocate(j_in(max_list + simd_pad), inside(max_list))
     !$omp do schedule(dynamic, 128) reduction(+:n_fallback, n_pairs)
     do ip = 1, n
       i = nbr_order(ip)
@@ -145,27 +146,35 @@ contains
       pi_r = rec(r_p, ip)
       call unpack_symmetric(rec(r_s:r_s + 5, ip), si)
 
-      ! The list entries inside the kernel support (the list radius includes the skin), packed
-      ! without a branch (every entry is stored, the count moves only for those inside). The sums
-      ! then run over exactly the pairs inside the support in the order of their indices, so
-      ! the vectorised reduction below splits them into the same SIMD lanes whenever the list
-      ! was built: restarts stay bit for bit. (Summing over the whole list with zero weights
-      ! beyond the support was 6 % faster but not reproducible: the skin entries, which depend
-      ! on when the list was built, shift the lanes.)
-      n_in = 0
-      do k = nbr_start(ip), nbr_start(ip + 1) - 1
-        j = nbr_list(k)                  ! a position: every j-quantity below is in that order
+      ! The list entries inside the kernel support (the list radius includes the skin) are picked
+      ! in two passes: a vectorised one that tests each entry's distance, then a branch-free
+      ! compress of the indices alone (every index is stored, the count moves only for those
+      ! inside). The pair loop below recomputes the separations from the gathered records.
+      ! The sums then run over exactly the pairs inside the support in the order of their
+      ! indices, so the vectorised reduction splits them into the same SIMD lanes whenever the
+      ! list was built: restarts stay bit for bit. (Summing over the whole list with zero
+      ! weights beyond the support was not reproducible: the skin entries, which depend on when
+      ! the list was built, shift the lanes.)
+      k0 = nbr_start(ip)
+      n_list = nbr_start(ip + 1) - k0
+      !$omp simd private(j, dx1, dx2, dx3)
+      do k = 1, n_list
+        j = nbr_list(k0 + k - 1)
         dx1 = xi(1) - rec(r_x, j)
         dx2 = xi(2) - rec(r_x + 1, j)
         dx3 = xi(3) - rec(r_x + 2, j)
-        r2 = dx1 * dx1 + dx2 * dx2 + dx3 * dx3
-        j_in(n_in + 1) = j
-        dx1_in(n_in + 1) = dx1
-        dx2_in(n_in + 1) = dx2
-        dx3_in(n_in + 1) = dx3
-        r2_in(n_in + 1) = r2
-        n_in = n_in + merge(1, 0, r2 < rsup2)
+        inside(k) = merge(1, 0, dx1 * dx1 + dx2 * dx2 + dx3 * dx3 < rsup2)
       end do
+      n_in = 0
+      do k = 1, n_list
+        j_in(n_in + 1) = nbr_list(k0 + k - 1)
+        n_in = n_in + inside(k)
+      end do
+      ! Padded to a whole number of SIMD vectors with the particle itself, whose term is an
+      ! exact zero in every sum (x_i - x_i = 0 and v_i - v_i = 0 multiply each of them): no
+      ! scalar remainder loop, which cost 14 % of the pass
+      n_padded = simd_pad * ((n_in + simd_pad - 1) / simd_pad)
+      j_in(n_in + 1:n_padded) = ip
       n_pairs = n_pairs + n_in
 
       m11 = 0; m22 = 0; m33 = 0; m12 = 0; m13 = 0; m23 = 0
@@ -175,12 +184,12 @@ contains
       !$omp                   a31, a32, a33, ax, ay, az, dui) &
       !$omp private(j, dx1, dx2, dx3, r2, g, gw1, gw2, gw3, dv1, dv2, dv3, vol, mj, rhoj, vg, vdx, &
       !$omp         muij, pij, pfac, sj1, sj2, sj3, sj4, sj5, sj6)
-      do c = 1, n_in
+      do c = 1, n_padded
         j = j_in(c)
-        dx1 = dx1_in(c)
-        dx2 = dx2_in(c)
-        dx3 = dx3_in(c)
-        r2 = r2_in(c)
+        dx1 = xi(1) - rec(r_x, j)
+        dx2 = xi(2) - rec(r_x + 1, j)
+        dx3 = xi(3) - rec(r_x + 2, j)
+        r2 = dx1 * dx1 + dx2 * dx2 + dx3 * dx3
         ! grad_i W_ij = g (x_i - x_j): kernel_grad_factor of module kernel written out, because
         ! calling a SIMD clone of it from here cost 7 % of the pass (A/B); tests/test_sph.py
         ! checks the pair force against the kernel module's gradient
@@ -262,7 +271,7 @@ contains
       ds(:, i) = [dsm(1, 1), dsm(2, 2), dsm(3, 3), dsm(1, 2), dsm(1, 3), dsm(2, 3)]
     end do
     !$omp end do
-    deallocate(j_in, dx1_in, dx2_in, dx3_in, r2_in)
+    deallocate(j_in, inside)
     !$omp end parallel
     call timer_add(t_sph_pairs, t0)
   end subroutine sph_derivatives
