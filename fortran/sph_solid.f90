@@ -77,7 +77,7 @@ contains
     real(dp), intent(out), optional :: gradv(3, 3, n)
 
     real(dp) :: rsup2, xi(3), vi(3), r2, g, vol, vg, q_sup, taper, norm_c, inv_h2, grad_norm
-    real(dp) :: eps_h2
+    real(dp) :: eps_h2, d1, d2, inv_d12
     real(dp) :: rhoi, pi_r, si(3, 3), pij, muij, vdx, csi, pfac
     real(dp) :: dx1, dx2, dx3, dv1, dv2, dv3, gw1, gw2, gw3, sj1, sj2, sj3, sj4, sj5, sj6
     real(dp) :: m11, m22, m33, m12, m13, m23, a11, a12, a13, a21, a22, a23, a31, a32, a33
@@ -132,7 +132,7 @@ contains
     !$omp parallel private(j_in, inside, k0, n_list, n_padded, xi, vi, rhoi, csi, pi_r, si, &
     !$omp   m11, m22, m33, m12, m13, m23, a11, a12, a13, a21, a22, a23, a31, a32, a33, &
     !$omp   ax, ay, az, dui, dx1, dx2, dx3, dv1, dv2, dv3, gw1, gw2, gw3, r2, g, vol, mj, rhoj, vg, &
-    !$omp   vdx, muij, pij, pfac, sj1, sj2, sj3, sj4, sj5, sj6, n_in, &
+    !$omp   vdx, muij, pij, pfac, d1, d2, inv_d12, sj1, sj2, sj3, sj4, sj5, sj6, n_in, &
     !$omp   msum, asum, lmat, grad, strain, rot, dsm, trace, shear, i, j, k, c, a, ok)
     ! room for the longest list and its padding (the compress stores before it counts)
     allocate(j_in(max_list + simd_pad), inside(max_list))
@@ -183,7 +183,7 @@ contains
       !$omp simd reduction(+: m11, m22, m33, m12, m13, m23, a11, a12, a13, a21, a22, a23, &
       !$omp                   a31, a32, a33, ax, ay, az, dui) &
       !$omp private(j, dx1, dx2, dx3, r2, g, gw1, gw2, gw3, dv1, dv2, dv3, vol, mj, rhoj, vg, vdx, &
-      !$omp         muij, pij, pfac, sj1, sj2, sj3, sj4, sj5, sj6)
+      !$omp         muij, pij, pfac, d1, d2, inv_d12, sj1, sj2, sj3, sj4, sj5, sj6)
       do c = 1, n_padded
         j = j_in(c)
         dx1 = xi(1) - rec(r_x, j)
@@ -224,9 +224,13 @@ contains
         ! Eq. (6): Pi_ij > 0 only for approaching pairs, (v_i - v_j) . (x_i - x_j) < 0; for the
         ! others mu_ij = 0 makes Pi_ij = 0 exactly, without a branch
         vdx = -(dv1 * dx1 + dv2 * dx2 + dv3 * dx3)
-        muij = h * min(vdx, 0.0_dp) / (r2 + eps_h2)
-        pij = (-alpha_vis * muij * 0.5_dp * (csi + rec(r_cs, j)) + beta_vis * muij * muij) &
-              / (0.5_dp * (rhoi + rhoj))
+        ! mu_ij = h min(vdx, 0) / d1 and Pi_ij = (...) / d2 from one reciprocal of d1 d2 (a
+        ! vector division costs as much as ten multiplications)
+        d1 = r2 + eps_h2
+        d2 = 0.5_dp * (rhoi + rhoj)
+        inv_d12 = 1.0_dp / (d1 * d2)
+        muij = h * min(vdx, 0.0_dp) * d2 * inv_d12
+        pij = muij * (-alpha_vis * 0.5_dp * (csi + rec(r_cs, j)) + beta_vis * muij) * d1 * inv_d12
         pfac = pi_r + rec(r_p, j) + pij
         sj1 = rec(r_s, j)
         sj2 = rec(r_s + 1, j)
