@@ -29,7 +29,7 @@ from . import flaws, gravity, lattice, sph
 from .config import OutputConfig
 from .simulation import _conserved_row, _first_non_finite
 
-__all__ = ["benchmark", "main_table"]
+__all__ = ["benchmark", "main_table", "pooled"]
 
 PHYSICS = ["sph", "strength", "fracture", "friction", "self-gravity"]
 
@@ -149,35 +149,81 @@ def benchmark_in_subprocess(n: int, threads: int, repeats: int = 3) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def pooled(rounds_of_a_point: list[dict]) -> dict:
+    """One point's figures from several rounds (fresh processes at different minutes).
+
+    All timed repetitions of all rounds are pooled: ``particle_steps_per_second`` is their
+    median and ``best_particle_steps_per_second`` their maximum (the machine's cores are
+    shared, and contention only ever slows a run down, so the best is the code's speed on an
+    idle machine and the median what a run sees); the per-phase seconds, memory and the other
+    figures are those of the round whose own median is the median round."""
+    if not rounds_of_a_point:
+        raise ValueError("pooled() needs at least one round")
+    ordered = sorted(rounds_of_a_point, key=lambda r: r["particle_steps_per_second"])
+    row = dict(ordered[len(ordered) // 2])
+    rates = [x for r in rounds_of_a_point for x in r["rates"]]
+    median = float(np.median(rates))
+    row["rates"] = rates
+    row["rounds"] = len(rounds_of_a_point)
+    row["particle_steps_per_second"] = median
+    row["particle_steps_per_second_per_core"] = median / row["threads"]
+    row["best_particle_steps_per_second"] = float(max(rates))
+    row["seconds_per_step"] = row["n"] / median
+    row["wall_seconds"] = row["steps"] * row["n"] / median
+    row["ns_per_particle_step"] = 1e9 / median * row["threads"]
+    row["simulated_seconds_per_wall_second"] = median / row["n"] * row["dt"]
+    row["best_simulated_seconds_per_wall_second"] = max(rates) / row["n"] * row["dt"]
+    row["reference_run_projected_hours"] = (REFERENCE_SIMULATED_SECONDS
+                                            / row["simulated_seconds_per_wall_second"] / 3600.0)
+    row["peak_rss_bytes"] = max(r["peak_rss_bytes"] for r in rounds_of_a_point)
+    row["bytes_per_particle"] = row["peak_rss_bytes"] / row["n"]
+    return row
+
+
 def main_table(ns=(20_000, 100_000), threads=(1, 2), as_json=False, echo=print,
-               fresh_process: bool = True, repeats: int = 3) -> list[dict]:
+               fresh_process: bool = True, repeats: int = 3, rounds: int = 1) -> list[dict]:
     """Runs every (n, threads) pair and prints a table (or one JSON object per line), then the
-    parallel efficiency and the growth of the cost per particle-step with N."""
-    rows = []
+    parallel efficiency and the growth of the cost per particle-step with N.
+
+    With ``rounds`` > 1 every point is measured that many times, the points interleaved (all
+    points once, then all again), so that points compared with each other (1 and 2 threads,
+    small and large N) saw the same minutes of this shared machine; see ``pooled``."""
+    if rounds < 1:
+        raise ValueError(f"rounds = {rounds} must be >= 1")
     names = ("neighbours", "sph_setup", "sph_pairs", "damage", "plasticity", "integration",
              "gravity")
     short = ("neigh", "setup", "pairs", "damage", "plast", "integ", "grav")
+    points = [(n, t) for n in ns for t in threads]
+    measured = {point: [] for point in points}
+    for round_ in range(rounds):
+        for n, t in points:
+            measured[(n, t)].append(benchmark_in_subprocess(n, t, repeats) if fresh_process
+                                    else benchmark(n, t, repeats=repeats))
+            if rounds > 1 and not as_json:
+                echo(f"  round {round_ + 1}/{rounds}: N = {n}, {t} thread(s): "
+                     f"{measured[(n, t)][-1]['particle_steps_per_second']:.3e} particle-steps/s")
+    rows = [pooled(measured[point]) for point in points]
     if not as_json:
         echo("seconds per step by phase (gravity amortised over k steps); python: per step between "
-             f"chunks of {OutputConfig().chunk_steps}")
+             f"chunks of {OutputConfig().chunk_steps}"
+             + (f"; median of {rounds} interleaved rounds x {repeats} repetitions, best in "
+                "brackets" if rounds > 1 else ""))
         echo(f"{'N':>8} {'thr':>3} {'p-steps/s':>10} {'/core':>9} {'sim s/s':>7} {'dt s':>6} "
              f"{'nbrs':>5} " + " ".join(f"{h:>7}" for h in short) + f" {'python':>7} {'k':>4} "
-             f"{'B/part':>7} {'ref h':>6}")
-    for n in ns:
-        for t in threads:
-            r = (benchmark_in_subprocess(n, t, repeats) if fresh_process
-                 else benchmark(n, t, repeats=repeats))
-            rows.append(r)
-            if as_json:
-                echo(json.dumps(r))
-            else:
-                p = r["phases"]
-                echo(f"{r['n']:>8} {r['threads']:>3} {r['particle_steps_per_second']:>10.3e} "
-                     f"{r['particle_steps_per_second_per_core']:>9.2e} "
-                     f"{r['simulated_seconds_per_wall_second']:>7.3f} {r['dt']:>6.3f} "
-                     f"{r['mean_neighbours']:>5.1f} " + " ".join(f"{p[k]:>7.4f}" for k in names)
-                     + f" {r['python_seconds_per_step']:>7.5f} {r['steps_per_gravity_evaluation']:>4.0f} "
-                     f"{r['bytes_per_particle']:>7.0f} {r['reference_run_projected_hours']:>6.1f}")
+             f"{'B/part':>7} {'ref h':>6}" + (f" {'(best p-steps/s, sim s/s)':>26}" if rounds > 1 else ""))
+    for r in rows:
+        if as_json:
+            echo(json.dumps(r))
+        else:
+            p = r["phases"]
+            echo(f"{r['n']:>8} {r['threads']:>3} {r['particle_steps_per_second']:>10.3e} "
+                 f"{r['particle_steps_per_second_per_core']:>9.2e} "
+                 f"{r['simulated_seconds_per_wall_second']:>7.3f} {r['dt']:>6.3f} "
+                 f"{r['mean_neighbours']:>5.1f} " + " ".join(f"{p[k]:>7.4f}" for k in names)
+                 + f" {r['python_seconds_per_step']:>7.5f} {r['steps_per_gravity_evaluation']:>4.0f} "
+                 f"{r['bytes_per_particle']:>7.0f} {r['reference_run_projected_hours']:>6.1f}"
+                 + (f" ({r['best_particle_steps_per_second']:.3e}, "
+                    f"{r['best_simulated_seconds_per_wall_second']:.3f})" if rounds > 1 else ""))
     if not as_json:
         if len(threads) > 1:
             for n in ns:
@@ -185,7 +231,10 @@ def main_table(ns=(20_000, 100_000), threads=(1, 2), as_json=False, echo=print,
                 t1, tmax = min(by_t), max(by_t)
                 eff = (by_t[tmax]["particle_steps_per_second"]
                        / by_t[t1]["particle_steps_per_second"]) / (tmax / t1)
-                echo(f"parallel efficiency at N = {n}: {100 * eff:.0f} % ({t1} -> {tmax} threads)")
+                best = (by_t[tmax]["best_particle_steps_per_second"]
+                        / by_t[t1]["best_particle_steps_per_second"]) / (tmax / t1)
+                echo(f"parallel efficiency at N = {n}: {100 * eff:.0f} % ({t1} -> {tmax} threads)"
+                     + (f"; {100 * best:.0f} % between the best timings" if rounds > 1 else ""))
         if len(ns) > 1:
             for t in threads:
                 by_n = {r["n_requested"]: r for r in rows if r["threads"] == t}

@@ -104,7 +104,8 @@ def cmd_verify(args) -> int:
 def cmd_bench(args) -> int:
     from . import bench
 
-    _positive = [("n", args.n), ("threads", args.threads), ("repeats", [args.repeats])]
+    _positive = [("n", args.n), ("threads", args.threads), ("repeats", [args.repeats]),
+                 ("rounds", [args.rounds])]
     for name, values in _positive:
         for v in values or []:
             if v < 1:
@@ -112,7 +113,7 @@ def cmd_bench(args) -> int:
                 return 2
     ns = args.n or [20_000, 100_000]
     threads = args.threads or [1, 2]
-    bench.main_table(ns, threads, as_json=args.json, repeats=args.repeats)
+    bench.main_table(ns, threads, as_json=args.json, repeats=args.repeats, rounds=args.rounds)
     return 0
 
 
@@ -550,6 +551,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object per (n, threads)")
     p.add_argument("--repeats", type=int, default=3,
                    help="timed repetitions per point, the median reported (default 3)")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="measure every point this many times, interleaved, and pool them "
+                        "(median and best; default 1)")
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -63,3 +63,33 @@ def test_freed_memory_goes_back_to_the_os():
         assert resident() > before + 3_000_000
         del block
         assert resident() < before + 1_000_000
+
+
+def _round(rates, threads=2, n=1000, dt=0.5, rss=4_000_000, tag=0):
+    rate = sorted(rates)[len(rates) // 2]
+    return {"n": n, "threads": threads, "steps": 10, "dt": dt, "rates": list(rates),
+            "particle_steps_per_second": rate, "peak_rss_bytes": rss, "tag": tag}
+
+
+def test_rounds_are_pooled_median_and_best():
+    rounds = [_round([1.0e5, 3.0e5, 2.0e5], tag=1), _round([9.0e5, 7.0e5, 8.0e5], tag=2),
+              _round([4.0e5, 6.0e5, 5.0e5], tag=3, rss=5_000_000)]
+    row = bench.pooled(rounds)
+    assert row["rounds"] == 3 and len(row["rates"]) == 9
+    assert row["particle_steps_per_second"] == pytest.approx(5.0e5)     # median of the nine
+    assert row["best_particle_steps_per_second"] == pytest.approx(9.0e5)
+    assert row["particle_steps_per_second_per_core"] == pytest.approx(2.5e5)
+    assert row["simulated_seconds_per_wall_second"] == pytest.approx(5.0e5 / 1000 * 0.5)
+    assert row["best_simulated_seconds_per_wall_second"] == pytest.approx(9.0e5 / 1000 * 0.5)
+    assert row["reference_run_projected_hours"] == pytest.approx(
+        bench.REFERENCE_SIMULATED_SECONDS / 250.0 / 3600)
+    assert row["seconds_per_step"] == pytest.approx(1000 / 5.0e5)
+    assert row["tag"] == 3                       # phases etc. from the median round
+    assert row["bytes_per_particle"] == pytest.approx(5_000_000 / 1000)   # the largest peak
+    with pytest.raises(ValueError, match="at least one round"):
+        bench.pooled([])
+
+
+def test_zero_rounds_refused_before_any_compute():
+    with pytest.raises(ValueError, match="rounds = 0"):
+        bench.main_table(ns=(10**9,), threads=(1,), rounds=0, echo=lambda *_: None)
