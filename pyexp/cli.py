@@ -36,10 +36,16 @@ def _threads(args):
 def _verify(args, slow=False, label="verification") -> int:
     from . import sph, verification
 
+    only = getattr(args, "only", None)
+    unknown = [name for name in only or [] if name not in verification.PROBLEMS]
+    if unknown:
+        print(f"pyexp {label}: no verification problem {', '.join(map(repr, unknown))}; the "
+              f"problems are: {', '.join(verification.PROBLEMS)}", file=sys.stderr)
+        return 2
     _threads(args)
     max_threads, team = sph.thread_report()
     print(f"pyexp {label}: physics verification problems (SI units), {team} OpenMP threads")
-    results = verification.run_all(slow=slow)
+    results = verification.run_all(names=only, slow=slow)
     out_dir = _workspace(args) / label
     out_dir.mkdir(parents=True, exist_ok=True)
     report = out_dir / "verification.json"
@@ -456,6 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("verify", help="physics verification problems with a report")
+    p.add_argument("--only", action="append", metavar="PROBLEM",
+                   help="run only this problem (repeatable), e.g. --only late_phase")
     p.add_argument("--workspace", help="output folder (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--threads", type=int, help="OpenMP threads (default: OMP_NUM_THREADS)")
     p.set_defaults(func=cmd_verify)

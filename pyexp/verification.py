@@ -667,6 +667,50 @@ def late_phase_comparison(conditions=LATE_PHASE_CONDITIONS, n_total=2000, t_end=
             "worst_change_over_tolerance": worst}
 
 
+def schemes_to_study_end(v_imp=200.0, theta_deg=15.0, n_total=2000, t_end=1.0e5,
+                         workspace=None, threads=None, progress=False) -> dict:
+    """The two opt-in schemes together (late phase and early stop, their defaults) against the
+    full physics run to the study's end time (1e5 s), on one collision at low resolution: the
+    final M_lr / M_target, b/a and c/a of both (compared with the late-phase tolerances, 5 % and
+    0.05), the early-stopped run's end time and why, and the step ratio, which carries over to
+    the reference run (every step scales as h, so with N^(-1/3), in both runs)."""
+    import tempfile  # noqa: PLC0415
+
+    from . import config as cfg  # noqa: PLC0415
+    from .simulation import run  # noqa: PLC0415
+
+    ws = workspace or tempfile.mkdtemp(prefix="pyexp-schemes-")
+    result = {}
+    for label, enabled in (("full", False), ("schemes", True)):
+        config = cfg.from_dict({
+            "impact": {"v_imp": v_imp, "theta_imp": theta_deg, "n_total": n_total},
+            "output": {"t_end": t_end, "snapshots": 2},
+            "late_phase": {"enabled": enabled}, "early_stop": {"enabled": enabled}})
+        r = run(config, ws, threads=threads, progress=progress, catalogue=False)
+        if r.status != "done":
+            raise RuntimeError(f"{label} run at {v_imp} m/s, {theta_deg} deg: {r.status} {r.error}")
+        final = max(r.outcomes, key=lambda o: o["t"])
+        record = json.loads((r.run_dir / "run.json").read_text())
+        result[label] = {"run_id": r.run_id, "t_final_s": final["t"],
+                         "m_lr_ratio": final["m_lr_ratio"], "b_a": final["b_a"],
+                         "c_a": final["c_a"], "shape_class": final["shape_class"],
+                         "steps": r.steps, "wall_seconds": r.wall_seconds,
+                         "scheme": record.get("scheme"), "stop_reason": record.get("stop_reason")}
+    full, schemes = result["full"], result["schemes"]
+    changes = {"m_lr_rel_change": abs(schemes["m_lr_ratio"] / full["m_lr_ratio"] - 1.0),
+               "b_a_change": abs(schemes["b_a"] - full["b_a"]) if full["b_a"] is not None
+               and schemes["b_a"] is not None else 0.0 if full["b_a"] == schemes["b_a"] else float("inf"),
+               "c_a_change": abs(schemes["c_a"] - full["c_a"]) if full["c_a"] is not None
+               and schemes["c_a"] is not None else 0.0 if full["c_a"] == schemes["c_a"] else float("inf")}
+    worst = max(changes["m_lr_rel_change"] / 0.05, changes["b_a_change"] / 0.05,
+                changes["c_a_change"] / 0.05)
+    return dict(result, **changes, v_imp=v_imp, theta_imp=theta_deg, n_total=n_total,
+                t_end=t_end, step_fraction=schemes["steps"] / max(full["steps"], 1),
+                same_class=full["shape_class"] == schemes["shape_class"],
+                worst_change_over_tolerance=worst if full["shape_class"] == schemes["shape_class"]
+                else float("inf"), workspace=str(ws))
+
+
 def gravity_eta_study(etas=(0.02, 0.05, 0.1), v_imp=200.0, theta_deg=15.0, n_total=2000,
                       t_end=2.0e4, workspace=None, threads=None, progress=False) -> dict:
     """What the gravity sub-cycling control costs in accuracy in a collision: the same run with
@@ -747,6 +791,10 @@ PROBLEMS = {
     "late_phase": (late_phase_comparison, "worst_change_over_tolerance", 1.0,
                    "late-phase scheme vs full physics on 3 collisions: largest change of M_lr "
                    "(5 %), b/a, c/a (0.05) over its tolerance", True),
+    "schemes_to_end": (schemes_to_study_end, "worst_change_over_tolerance", 1.0,
+                       "late phase + early stop vs full physics to 1e5 s (200 m/s, 15 deg): "
+                       "largest change of M_lr (5 %), b/a, c/a (0.05) over its tolerance, "
+                       "same class", True),
 }
 
 

@@ -505,3 +505,17 @@ def test_softening_keeps_the_pressure_of_compressed_rock():
     np.testing.assert_allclose(p_soft[squeezed], p_stiff[squeezed], rtol=1e-9)
     assert np.all(new[squeezed] > rho[squeezed])               # ~100x the compression strain
     np.testing.assert_array_equal(new[~squeezed], rho[~squeezed])
+
+
+def test_verify_only_runs_the_named_problem_and_refuses_unknown_names(tmp_path, capsys):
+    from pyexp import cli, verification
+
+    assert cli.main(["verify", "--only", "no_such_problem", "--workspace", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "'no_such_problem'" in err and "late_phase" in err
+    assert not (tmp_path / "verify").exists()             # refused before any compute
+    quick = "momentum"
+    assert not verification.PROBLEMS[quick][4]             # a quick (not slow) problem
+    assert cli.main(["verify", "--only", quick, "--workspace", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "verify" / "verification.json").read_text())
+    assert list(report) == [quick]
