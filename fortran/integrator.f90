@@ -54,14 +54,14 @@ module integrator
 
   real(dp), save :: c_cfl = 0.5_dp
   real(dp), save :: dt_max = 0.0_dp
-  real(dp), save :: skin_factor = 0.3_dp        ! Verlet skin in units of h
+  real(dp), save :: skin_factor = 0.25_dp       ! Verlet skin in units of h
   logical, save :: cfl_longitudinal = .true.
   logical, save :: gravity_on = .false.
   real(dp), save :: external_acceleration(3) = 0.0_dp
   logical, allocatable, save :: fixed(:)      ! empty: no fixed particles
   integer(i4), save :: gravity_every = 0        ! k; 0 = set by the accuracy control
-  integer(i4), save :: gravity_max_every = 50
-  real(dp), save :: gravity_eta = 0.05_dp
+  integer(i4), save :: gravity_max_every = 100
+  real(dp), save :: gravity_eta = 0.1_dp
 
   real(dp), allocatable, save :: old_acc(:, :), old_drho(:), old_du(:), old_ds(:, :)
   real(dp), allocatable, save :: old_ddmg3(:), dmg3_start(:)

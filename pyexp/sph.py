@@ -37,7 +37,9 @@ class Numerics:
     - ``dt_max``: upper bound of the time step in s (0 = none).
     - ``kernel_support``: truncation radius of the Gaussian kernel in units of h (3, DESIGN.md).
     - ``skin``: Verlet-list skin in units of h; lists are rebuilt once a particle has moved more
-      than skin / 2 (a cost trade-off, no effect on results).
+      than skin / 2 (a cost trade-off, no effect on results: tests/test_neighbours.py). 0.25:
+      the lists' entries are 570 -> 545 bytes per particle against 0.3, which keeps a
+      1e6-particle run under 1.5 kB per particle, for ~1.2 times as many rebuilds.
     - ``bonet_lok``: use the Bonet & Lok (1999) correction of Eq. (11) (True, the paper); False
       uses the uncorrected SPH gradient everywhere (for comparisons).
     - ``bl_max_condition``: largest Frobenius condition number of the Bonet & Lok (1999)
@@ -50,10 +52,12 @@ class Numerics:
       as the paper; 0 = chosen per block by the accuracy control below).
     - ``gravity_eta``, ``gravity_max_every``: accuracy control of the sub-cycling: a block of k
       steps lasts at most gravity_eta sqrt(h / max|g|) and at most gravity_max_every steps
-      (see ``fortran/integrator.f90``). 0.05: on a 200 m/s, 15 deg collision of 2000 particles
-      to 2e4 s, M_lr / M_target, b/a and c/a moved by at most 0.007 against gravity every step
-      (0.004 at eta = 0.02, 0.015 at 0.2) and the energy and angular-momentum drifts, set by the
-      SPH terms, did not grow (``pyexp.verification.gravity_eta_study``, docs/performance.md).
+      (see ``fortran/integrator.f90``). 0.1 and 100: on three collisions of 2000 particles to
+      2e4 s (200 m/s 15 deg, 100 m/s 15 deg, 300 m/s 30 deg), M_lr / M_target, b/a and c/a moved
+      against gravity every step by at most 0.005, 0.0007 and 0.016 at eta = 0.1, and by
+      0.007, 0.002 and 0.033 at 0.05 (the 300 m/s, 30 deg outcome scatters by a few 0.01 under
+      any perturbation); the energy and angular-momentum drifts, set by the SPH terms, did not
+      grow (``pyexp.verification.gravity_eta_study``, docs/performance.md).
     - ``fracture``: grow damage from the state's flaws (Benz & Asphaug 1995; a state without
       flaws never damages); ``crack_size_factor``: R_s / h, the size over which a crack grows;
       ``damage_flaw_exponent``: a in d(D^(1/3))/dt = n_act^a c_g / R_s. 1/3 (default): the
@@ -74,7 +78,7 @@ class Numerics:
     cfl_speed: str = "longitudinal"
     dt_max: float = 0.0
     kernel_support: float = 3.0
-    skin: float = 0.3
+    skin: float = 0.25
     bonet_lok: bool = True
     bl_max_condition: float = 100.0
     h_factor: float = 1.0
@@ -82,8 +86,8 @@ class Numerics:
     gravity_theta: float = 0.5
     gravity_leaf_size: int = 16
     gravity_every: int = 0
-    gravity_eta: float = 0.05
-    gravity_max_every: int = 50
+    gravity_eta: float = 0.1
+    gravity_max_every: int = 100
     fracture: bool = True
     crack_size_factor: float = 1.0
     damage_flaw_exponent: float = 1.0 / 3.0

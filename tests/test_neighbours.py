@@ -132,3 +132,19 @@ def test_derivatives_do_not_depend_on_the_memory_order():
     assert np.abs(s1.acc - s0.acc[perm]).max() < 1e-10 * scale
     assert np.abs(s1.ds - s0.ds[perm]).max() < 1e-10 * np.abs(s0.ds).max()
     assert np.abs(s1.drho - s0.drho[perm]).max() < 1e-10 * np.abs(s0.drho).max()
+
+
+def test_the_skin_changes_no_result_bit_for_bit():
+    # the skin sets only which extra entries the lists hold and how often they are rebuilt: the
+    # sums run over the pairs inside the support in index order whatever it is
+    results, rebuilds = [], []
+    for skin in (0.05, 0.3, 0.6):
+        state = lattice.sphere(1500, 10e3, numerics=Numerics(skin=skin), jitter=0.3, seed=4)
+        state.v[:] = np.random.default_rng(7).normal(0.0, 30.0, state.v.shape)
+        sph.kernels().invalidate_neighbours()
+        rebuilds.append(sph.advance(state, 40)["rebuilds"])
+        results.append((state.x.copy(), state.v.copy(), state.s.copy(), state.rho.copy()))
+    assert len(set(rebuilds)) == 3                 # three different rebuild schedules
+    for other in results[1:]:
+        for a, b in zip(results[0], other):
+            assert np.array_equal(a, b)
