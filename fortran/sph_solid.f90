@@ -171,7 +171,8 @@ contains
         n_in = n_in + inside(k)
       end do
       ! Padded to a whole number of SIMD vectors with the particle itself, whose term is an
-      ! exact zero in every sum (x_i - x_i = 0 and v_i - v_i = 0 multiply each of them): no
+      ! exact zero in every sum (x_i - x_i = 0 and v_i - v_i = 0 multiply each of them; Pi_ii
+      ! stays finite because d1 = eps_vis h^2 > 0, which pyexp.sph.Numerics requires): no
       ! scalar remainder loop, which cost 14 % of the pass
       n_padded = simd_pad * ((n_in + simd_pad - 1) / simd_pad)
       j_in(n_in + 1:n_padded) = ip

@@ -110,6 +110,7 @@ def benchmark(n: int, threads: int, steps: int | None = None, target_seconds: fl
         "steps": steps,
         "repeats": repeats,
         "rates": [state.n * steps / w for w in walls],
+        "simulated_rates": sim_rates,
         "wall_seconds": wall,
         "particle_steps_per_second": rate,
         "particle_steps_per_second_per_core": rate / threads,
@@ -152,29 +153,35 @@ def benchmark_in_subprocess(n: int, threads: int, repeats: int = 3) -> dict:
 def pooled(rounds_of_a_point: list[dict]) -> dict:
     """One point's figures from several rounds (fresh processes at different minutes).
 
-    All timed repetitions of all rounds are pooled: ``particle_steps_per_second`` is their
-    median and ``best_particle_steps_per_second`` their maximum (the machine's cores are
-    shared, and contention only ever slows a run down, so the best is the code's speed on an
-    idle machine and the median what a run sees); the per-phase seconds, memory and the other
-    figures are those of the round whose own median is the median round."""
+    All timed repetitions of all rounds are pooled: ``particle_steps_per_second`` and
+    ``simulated_seconds_per_wall_second`` are their medians (the upper middle one, an actual
+    timing, as ``benchmark`` takes it) and ``best_...`` their maxima (the machine's cores are
+    shared, and contention only ever slows a run down, so the best is the code on an idle
+    machine and the median what a run meets); ``peak_rss_bytes`` is the largest of the rounds;
+    the per-phase seconds and the other figures are those of the round whose own rate is the
+    median round's. A single round is returned as it is, with its best added."""
     if not rounds_of_a_point:
         raise ValueError("pooled() needs at least one round")
     ordered = sorted(rounds_of_a_point, key=lambda r: r["particle_steps_per_second"])
     row = dict(ordered[len(ordered) // 2])
     rates = [x for r in rounds_of_a_point for x in r["rates"]]
-    median = float(np.median(rates))
-    row["rates"] = rates
+    sim_rates = [x for r in rounds_of_a_point for x in r["simulated_rates"]]
     row["rounds"] = len(rounds_of_a_point)
+    row["best_particle_steps_per_second"] = float(max(rates))
+    row["best_simulated_seconds_per_wall_second"] = float(max(sim_rates))
+    if len(rounds_of_a_point) == 1:
+        return row
+    median = float(sorted(rates)[len(rates) // 2])
+    sim_median = float(sorted(sim_rates)[len(sim_rates) // 2])
+    row["rates"] = rates
+    row["simulated_rates"] = sim_rates
     row["particle_steps_per_second"] = median
     row["particle_steps_per_second_per_core"] = median / row["threads"]
-    row["best_particle_steps_per_second"] = float(max(rates))
     row["seconds_per_step"] = row["n"] / median
     row["wall_seconds"] = row["steps"] * row["n"] / median
     row["ns_per_particle_step"] = 1e9 / median * row["threads"]
-    row["simulated_seconds_per_wall_second"] = median / row["n"] * row["dt"]
-    row["best_simulated_seconds_per_wall_second"] = max(rates) / row["n"] * row["dt"]
-    row["reference_run_projected_hours"] = (REFERENCE_SIMULATED_SECONDS
-                                            / row["simulated_seconds_per_wall_second"] / 3600.0)
+    row["simulated_seconds_per_wall_second"] = sim_median
+    row["reference_run_projected_hours"] = REFERENCE_SIMULATED_SECONDS / sim_median / 3600.0
     row["peak_rss_bytes"] = max(r["peak_rss_bytes"] for r in rounds_of_a_point)
     row["bytes_per_particle"] = row["peak_rss_bytes"] / row["n"]
     return row

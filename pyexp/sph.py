@@ -57,7 +57,8 @@ class Numerics:
       against gravity every step by at most 0.005, 0.0007 and 0.016 at eta = 0.1, and by
       0.007, 0.002 and 0.033 at 0.05 (the 300 m/s, 30 deg outcome scatters by a few 0.01 under
       any perturbation); the energy and angular-momentum drifts, set by the SPH terms, did not
-      grow (``pyexp.verification.gravity_eta_study``, docs/performance.md).
+      grow (``pyexp.verification.gravity_eta_study``, with gravity_max_every raised to 500 so
+      that eta alone set k; docs/performance.md).
     - ``fracture``: grow damage from the state's flaws (Benz & Asphaug 1995; a state without
       flaws never damages); ``crack_size_factor``: R_s / h, the size over which a crack grows;
       ``damage_flaw_exponent``: a in d(D^(1/3))/dt = n_act^a c_g / R_s. 1/3 (default): the

@@ -68,12 +68,15 @@ def test_freed_memory_goes_back_to_the_os():
 def _round(rates, threads=2, n=1000, dt=0.5, rss=4_000_000, tag=0):
     rate = sorted(rates)[len(rates) // 2]
     return {"n": n, "threads": threads, "steps": 10, "dt": dt, "rates": list(rates),
+            "simulated_rates": [r / n * dt for r in rates],
             "particle_steps_per_second": rate, "peak_rss_bytes": rss, "tag": tag}
 
 
 def test_rounds_are_pooled_median_and_best():
-    rounds = [_round([1.0e5, 3.0e5, 2.0e5], tag=1), _round([9.0e5, 7.0e5, 8.0e5], tag=2),
-              _round([4.0e5, 6.0e5, 5.0e5], tag=3, rss=5_000_000)]
+    # own medians 2e5, 4e5, 7e5: the median round (B) is not where the pooled median (5e5),
+    # the best (9e5, in A) or the largest peak (in C) are
+    rounds = [_round([1.0e5, 2.0e5, 9.0e5], tag=1), _round([3.0e5, 4.0e5, 5.0e5], tag=2),
+              _round([6.0e5, 7.0e5, 8.0e5], tag=3, rss=5_000_000)]
     row = bench.pooled(rounds)
     assert row["rounds"] == 3 and len(row["rates"]) == 9
     assert row["particle_steps_per_second"] == pytest.approx(5.0e5)     # median of the nine
@@ -84,12 +87,28 @@ def test_rounds_are_pooled_median_and_best():
     assert row["reference_run_projected_hours"] == pytest.approx(
         bench.REFERENCE_SIMULATED_SECONDS / 250.0 / 3600)
     assert row["seconds_per_step"] == pytest.approx(1000 / 5.0e5)
-    assert row["tag"] == 3                       # phases etc. from the median round
+    assert row["tag"] == 2                       # phases etc. from the median round
     assert row["bytes_per_particle"] == pytest.approx(5_000_000 / 1000)   # the largest peak
+    # an even count: the upper middle timing, as benchmark() takes it
+    assert bench.pooled(rounds[:2])["particle_steps_per_second"] == pytest.approx(4.0e5)
     with pytest.raises(ValueError, match="at least one round"):
         bench.pooled([])
 
 
-def test_zero_rounds_refused_before_any_compute():
+def test_a_single_round_is_returned_as_measured():
+    one = _round([3.0e5, 1.0e5, 2.0e5], tag=7)
+    one["simulated_seconds_per_wall_second"] = 123.0      # as benchmark() measured it
+    row = bench.pooled([one])
+    assert row["simulated_seconds_per_wall_second"] == 123.0
+    assert row["particle_steps_per_second"] == pytest.approx(2.0e5)
+    assert row["best_particle_steps_per_second"] == pytest.approx(3.0e5)
+
+
+def test_zero_rounds_refused_before_any_compute(monkeypatch):
+    def no_compute(*args, **kwargs):
+        raise AssertionError("a benchmark ran before the arguments were checked")
+
+    monkeypatch.setattr(bench, "benchmark_in_subprocess", no_compute)
+    monkeypatch.setattr(bench, "benchmark", no_compute)
     with pytest.raises(ValueError, match="rounds = 0"):
-        bench.main_table(ns=(10**9,), threads=(1,), rounds=0, echo=lambda *_: None)
+        bench.main_table(ns=(20_000,), threads=(1,), rounds=0, echo=lambda *_: None)

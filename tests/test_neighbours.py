@@ -143,7 +143,8 @@ def test_the_skin_changes_no_result_bit_for_bit():
         state.v[:] = np.random.default_rng(7).normal(0.0, 30.0, state.v.shape)
         sph.kernels().invalidate_neighbours()
         rebuilds.append(sph.advance(state, 40)["rebuilds"])
-        results.append((state.x.copy(), state.v.copy(), state.s.copy(), state.rho.copy()))
+        results.append((state.x.copy(), state.v.copy(), state.s.copy(), state.rho.copy(),
+                        state.u.copy()))
     assert len(set(rebuilds)) == 3                 # three different rebuild schedules
     for other in results[1:]:
         for a, b in zip(results[0], other):
