@@ -619,6 +619,34 @@ def _kepler_default():
 LATE_PHASE_CONDITIONS = ((100.0, 15.0), (200.0, 15.0), (300.0, 30.0))
 
 
+def _final_outcome_of_run(config, ws, label, threads, progress) -> dict:
+    """Runs one collision (pyexp.simulation.run, no catalogue) and returns its final outcome,
+    steps, wall time and the scheme and stop reason its run.json records."""
+    from .simulation import run  # noqa: PLC0415
+
+    r = run(config, ws, threads=threads, progress=progress, catalogue=False)
+    if r.status != "done":
+        raise RuntimeError(f"{label} run: {r.status} {r.error}")
+    final = max(r.outcomes, key=lambda o: o["t"])
+    record = json.loads((r.run_dir / "run.json").read_text())
+    return {"run_id": r.run_id, "t_final_s": final["t"], "m_lr_ratio": final["m_lr_ratio"],
+            "b_a": final["b_a"], "c_a": final["c_a"], "shape_class": final["shape_class"],
+            "steps": r.steps, "wall_seconds": r.wall_seconds, "scheme": record.get("scheme"),
+            "stop_reason": record.get("stop_reason")}
+
+
+def _outcome_changes(reference: dict, other: dict) -> dict:
+    """|dM/M|, |d(b/a)|, |d(c/a)| of ``other`` against ``reference`` (axis ratios that are not
+    measured, None, count as unchanged only if both are None)."""
+    def diff(key):
+        if reference[key] is None or other[key] is None:
+            return 0.0 if reference[key] == other[key] else float("inf")
+        return abs(other[key] - reference[key])
+
+    return {"m_lr_rel_change": abs(other["m_lr_ratio"] / reference["m_lr_ratio"] - 1.0),
+            "b_a_change": diff("b_a"), "c_a_change": diff("c_a")}
+
+
 def late_phase_comparison(conditions=LATE_PHASE_CONDITIONS, n_total=2000, t_end=3.0e4,
                           workspace=None, threads=None, progress=False) -> dict:
     """The late-phase scheme (pyexp.config.LatePhaseConfig, defaults) against the full physics:
@@ -629,7 +657,6 @@ def late_phase_comparison(conditions=LATE_PHASE_CONDITIONS, n_total=2000, t_end=
     import tempfile  # noqa: PLC0415
 
     from . import config as cfg  # noqa: PLC0415
-    from .simulation import run  # noqa: PLC0415
 
     ws = workspace or tempfile.mkdtemp(prefix="pyexp-late-phase-")
     rows = []
@@ -640,27 +667,13 @@ def late_phase_comparison(conditions=LATE_PHASE_CONDITIONS, n_total=2000, t_end=
                 "impact": {"v_imp": v_imp, "theta_imp": theta, "n_total": n_total},
                 "output": {"t_end": t_end, "snapshots": 2},
                 "late_phase": {"enabled": scheme == "late"}})
-            r = run(config, ws, threads=threads, progress=progress, catalogue=False)
-            if r.status != "done":
-                raise RuntimeError(f"{scheme} run at {v_imp} m/s, {theta} deg: {r.status} {r.error}")
-            final = max(r.outcomes, key=lambda o: o["t"])
-            record = json.loads((r.run_dir / "run.json").read_text())
-            result[scheme] = {"run_id": r.run_id, "m_lr_ratio": final["m_lr_ratio"],
-                              "b_a": final["b_a"], "c_a": final["c_a"],
-                              "shape_class": final["shape_class"], "steps": r.steps,
-                              "wall_seconds": r.wall_seconds, "scheme": record.get("scheme")}
+            result[scheme] = _final_outcome_of_run(config, ws, f"{scheme} ({v_imp} m/s, {theta} deg)",
+                                                   threads, progress)
         full, late = result["full"], result["late"]
-
-        def diff(key):
-            if full[key] is None or late[key] is None:
-                return 0.0 if full[key] == late[key] else float("inf")
-            return abs(late[key] - full[key])
-
-        rows.append({"v_imp": v_imp, "theta_imp": theta, "full": full, "late": late,
-                     "m_lr_rel_change": abs(late["m_lr_ratio"] / full["m_lr_ratio"] - 1.0),
-                     "b_a_change": diff("b_a"), "c_a_change": diff("c_a"),
-                     "step_ratio": full["steps"] / max(late["steps"], 1),
-                     "speedup": full["wall_seconds"] / max(late["wall_seconds"], 1e-9)})
+        rows.append(dict({"v_imp": v_imp, "theta_imp": theta, "full": full, "late": late},
+                         **_outcome_changes(full, late),
+                         step_ratio=full["steps"] / max(late["steps"], 1),
+                         speedup=full["wall_seconds"] / max(late["wall_seconds"], 1e-9)))
     worst = max(max(r["m_lr_rel_change"] / 0.05, r["b_a_change"] / 0.05, r["c_a_change"] / 0.05)
                 for r in rows)
     return {"rows": rows, "n_total": n_total, "t_end": t_end, "workspace": str(ws),
@@ -677,7 +690,6 @@ def schemes_to_study_end(v_imp=200.0, theta_deg=15.0, n_total=2000, t_end=1.0e5,
     import tempfile  # noqa: PLC0415
 
     from . import config as cfg  # noqa: PLC0415
-    from .simulation import run  # noqa: PLC0415
 
     ws = workspace or tempfile.mkdtemp(prefix="pyexp-schemes-")
     result = {}
@@ -686,22 +698,10 @@ def schemes_to_study_end(v_imp=200.0, theta_deg=15.0, n_total=2000, t_end=1.0e5,
             "impact": {"v_imp": v_imp, "theta_imp": theta_deg, "n_total": n_total},
             "output": {"t_end": t_end, "snapshots": 2},
             "late_phase": {"enabled": enabled}, "early_stop": {"enabled": enabled}})
-        r = run(config, ws, threads=threads, progress=progress, catalogue=False)
-        if r.status != "done":
-            raise RuntimeError(f"{label} run at {v_imp} m/s, {theta_deg} deg: {r.status} {r.error}")
-        final = max(r.outcomes, key=lambda o: o["t"])
-        record = json.loads((r.run_dir / "run.json").read_text())
-        result[label] = {"run_id": r.run_id, "t_final_s": final["t"],
-                         "m_lr_ratio": final["m_lr_ratio"], "b_a": final["b_a"],
-                         "c_a": final["c_a"], "shape_class": final["shape_class"],
-                         "steps": r.steps, "wall_seconds": r.wall_seconds,
-                         "scheme": record.get("scheme"), "stop_reason": record.get("stop_reason")}
+        result[label] = _final_outcome_of_run(config, ws, f"{label} ({v_imp} m/s, {theta_deg} deg)",
+                                              threads, progress)
     full, schemes = result["full"], result["schemes"]
-    changes = {"m_lr_rel_change": abs(schemes["m_lr_ratio"] / full["m_lr_ratio"] - 1.0),
-               "b_a_change": abs(schemes["b_a"] - full["b_a"]) if full["b_a"] is not None
-               and schemes["b_a"] is not None else 0.0 if full["b_a"] == schemes["b_a"] else float("inf"),
-               "c_a_change": abs(schemes["c_a"] - full["c_a"]) if full["c_a"] is not None
-               and schemes["c_a"] is not None else 0.0 if full["c_a"] == schemes["c_a"] else float("inf")}
+    changes = _outcome_changes(full, schemes)
     worst = max(changes["m_lr_rel_change"] / 0.05, changes["b_a_change"] / 0.05,
                 changes["c_a_change"] / 0.05)
     return dict(result, **changes, v_imp=v_imp, theta_imp=theta_deg, n_total=n_total,
