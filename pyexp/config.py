@@ -181,7 +181,10 @@ class LatePhaseConfig:
     c_s at rho = rho0, u = 0; 1.57 km/s for basalt at 0.25), and no second remnant heavier than
     ``second_remnant_limit`` M_target is bound to the largest (friends-of-friends groups,
     two-body energy of their centres of mass): bodies that will collide again must do so with
-    the full physics. The run records when it switched.
+    the full physics. (Without that last condition a 200 m/s, 15 deg graze-and-merge, at the
+    then default stiffness factor 0.01, switched between its two contacts and ended as a
+    hemispherical single body of M_lr = 0.88 instead of an elongated merger of 1.91; commit
+    02d721e.) The run records when it switched.
     """
 
     enabled: bool = False

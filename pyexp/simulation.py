@@ -283,6 +283,11 @@ def _damaged_fraction(state, threshold):
     return float(state.m[state.damage > threshold].sum() / state.m.sum())
 
 
+#: compression-strain doublings allowed when bracketing a pressure (2^60: never reached by
+#: a pressure the stiff material holds)
+_BRACKET_DOUBLINGS = 60
+
+
 def pressure_preserving_density(rho, u, stiff, soft, iterations=60):
     """Densities at which ``soft`` has the pressure ``stiff`` has at (rho, u), where that is
     positive (elsewhere rho itself). Softening at fixed density would drop the pressure, and
@@ -299,11 +304,15 @@ def pressure_preserving_density(rho, u, stiff, soft, iterations=60):
     r, e, p_goal = rho[squeezed], u[squeezed], target[squeezed]
     lo = r.copy()
     hi = r.copy()
-    for _ in range(60):                    # widen until the soft pressure reaches the goal
+    for _ in range(_BRACKET_DOUBLINGS):    # widen until the soft pressure reaches the goal
         short = tillotson(hi, e, soft)[0] < p_goal
         if not short.any():
             break
         hi[short] = soft.rho0 + 2.0 * (hi[short] - soft.rho0) + 1e-3 * soft.rho0
+    else:
+        raise RuntimeError(f"pressure_preserving_density: {int(short.sum())} particles' "
+                           f"pressures (up to {p_goal[short].max():.3e} Pa) not reached by "
+                           f"{soft.name} below rho = {hi[short].max():.1f} kg m^-3")
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         below = tillotson(mid, e, soft)[0] < p_goal

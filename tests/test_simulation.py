@@ -519,3 +519,13 @@ def test_verify_only_runs_the_named_problem_and_refuses_unknown_names(tmp_path, 
     assert cli.main(["verify", "--only", quick, "--workspace", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "verify" / "verification.json").read_text())
     assert list(report) == [quick]
+
+
+def test_softening_refuses_a_pressure_it_cannot_reach():
+    from dataclasses import replace as dc_replace
+    stiff = basalt()
+    # a "soft" material whose pressure cannot rise with density: the bracket never closes
+    flat = dc_replace(softened(stiff, 0.01), bulk_a=1e-300, bulk_b=0.0)
+    with pytest.raises(RuntimeError, match="not reached"):
+        simulation.pressure_preserving_density(np.array([1.01 * stiff.rho0]), np.array([0.0]),
+                                               stiff, flat)
