@@ -11,6 +11,11 @@ second, seconds per step by phase (gravity amortised), mean neighbours inside th
 one tree evaluation's build and walk times and interactions per second, the Python work a run
 does between chunks (finite check and conserved-quantity row, per step at the default chunk
 length), peak RSS and bytes per particle, and the reference run's projected wall time.
+The CPU time the hypervisor took from this virtual machine during each timed repetition (the
+"steal" of /proc/stat) is recorded with it, and each rate also given per CPU-second the host
+actually ran: on a shared host two busy threads can lose up to a whole CPU to other tenants
+(measured here: 0 to 0.98 CPUs within minutes), which no code can scale through, and the
+wall-clock parallel efficiency then says more about the host than about the code.
 ``main_table`` measures every (N, threads) in a fresh process, so that each peak RSS is that
 configuration's own.
 """
@@ -18,6 +23,7 @@ configuration's own.
 from __future__ import annotations
 
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -29,13 +35,66 @@ from . import flaws, gravity, lattice, sph
 from .config import OutputConfig
 from .simulation import _conserved_row, _first_non_finite
 
-__all__ = ["benchmark", "main_table", "pooled"]
+__all__ = ["benchmark", "main_table", "pooled", "host_steal_seconds", "paired_efficiency",
+           "parallel_efficiency_on_cpus_given"]
 
 PHYSICS = ["sph", "strength", "fracture", "friction", "self-gravity"]
 
 #: the study's reference run (issue 9): 1e5 particles followed for 1e5 s
 REFERENCE_PARTICLES = 100_000
 REFERENCE_SIMULATED_SECONDS = 1.0e5
+
+#: the kernel's CPU accounting (proc(5): the first line sums all CPUs, in clock ticks)
+_PROC_STAT = "/proc/stat"
+
+
+def host_steal_seconds() -> float | None:
+    """CPU-seconds the hypervisor has taken from this machine's virtual CPUs since boot, all
+    CPUs together (the 8th value of the "cpu" line of /proc/stat, proc(5)), or None where the
+    kernel does not report it (not Linux, or an old kernel)."""
+    try:
+        with open(_PROC_STAT) as f:
+            fields = f.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 9 or fields[0] != "cpu":
+        return None
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+
+
+def _rate_on_cpus_given(rate: float, threads: int, steal_cpus: float | None) -> float | None:
+    """The rate had the host run all ``threads`` CPUs: ``rate`` x threads / (threads - steal).
+    None where steal is unknown or took as many CPUs as there were threads (nothing ran then:
+    with one thread the steal may fall on the other, idle-but-for-the-shell CPU)."""
+    if steal_cpus is None or steal_cpus >= threads:
+        return None
+    return rate * threads / (threads - max(steal_cpus, 0.0))
+
+
+def _colliding_spheres(n: int, radius: float, seed: int):
+    """The benchmark's bodies: two touching basalt spheres (jittered lattices) with Weibull
+    flaws, approaching at 100 m/s with a little noise on the velocities."""
+    state = lattice.two_spheres_in_contact(n, radius=radius, jitter=0.2, seed=seed)
+    material = state.materials[0]
+    volume = 4.0 / 3.0 * np.pi * radius**3
+    state.set_flaws(flaws.concatenate([
+        flaws.seed_flaws(int(np.count_nonzero(state.body == b)), volume, material.weibull_k,
+                         material.weibull_m, seed + b) for b in (0, 1)]))
+    rng = np.random.default_rng(seed)
+    state.v[:, 0] = np.where(state.body == 0, 50.0, -50.0)
+    state.v += rng.normal(0.0, 0.1, state.v.shape)
+    return state
+
+
+def _gravity_interval(state, dt: float) -> int:
+    """Steps between two tree evaluations at step dt, as the integrator's accuracy control sets
+    it (or the fixed gravity_every)."""
+    numerics = state.numerics
+    if numerics.gravity_every > 0:
+        return int(numerics.gravity_every)
+    g_max = float(np.sqrt((state.grav**2).sum(axis=1).max()))
+    return int(min(numerics.gravity_max_every,
+                   max(1.0, numerics.gravity_eta * np.sqrt(state.h / g_max) / dt)))
 
 
 def benchmark(n: int, threads: int, steps: int | None = None, target_seconds: float = 4.0,
@@ -52,44 +111,35 @@ def benchmark(n: int, threads: int, steps: int | None = None, target_seconds: fl
     if repeats < 1:
         raise ValueError(f"repeats = {repeats} must be >= 1")
     sph.set_threads(threads)
-    state = lattice.two_spheres_in_contact(n, radius=radius, jitter=0.2, seed=seed)
-    material = state.materials[0]
-    volume = 4.0 / 3.0 * np.pi * radius**3
-    state.set_flaws(flaws.concatenate([
-        flaws.seed_flaws(int(np.count_nonzero(state.body == b)), volume, material.weibull_k,
-                         material.weibull_m, seed + b) for b in (0, 1)]))
-    rng = np.random.default_rng(seed)
-    state.v[:, 0] = np.where(state.body == 0, 50.0, -50.0)
-    state.v += rng.normal(0.0, 0.1, state.v.shape)
+    state = _colliding_spheres(n, radius, seed)
     sph.kernels().invalidate_neighbours()
     info = sph.derivatives(state)                     # first lists and derivatives, not timed
     sph.advance(state, 1)                             # first gravity evaluation, not timed
     t0 = time.perf_counter()
     warm = sph.advance(state, 1)
     one_step = time.perf_counter() - t0
-    numerics = state.numerics
-    if numerics.gravity_every > 0:
-        k = numerics.gravity_every
-    else:
-        g_max = float(np.sqrt((state.grav**2).sum(axis=1).max()))
-        k = int(min(numerics.gravity_max_every,
-                    max(1.0, numerics.gravity_eta * np.sqrt(state.h / g_max) / warm["dt"])))
+    k = _gravity_interval(state, warm["dt"])
     if steps is None:
         # whole multiples of the gravity interval, so that gravity is amortised as in a run
         steps = k * max(2, int(np.ceil(target_seconds / max(one_step, 1e-6) / k)))
     sph.clear_phase_seconds()
-    walls, sim_rates = [], []
+    walls, sim_rates, steals = [], [], []
     for _ in range(repeats):
         t_sim0 = state.t
+        steal0 = host_steal_seconds()
         t0 = time.perf_counter()
         result = sph.advance(state, steps)
         walls.append(time.perf_counter() - t0)
+        steal1 = host_steal_seconds()
         sim_rates.append((state.t - t_sim0) / walls[-1])
+        steals.append(None if steal0 is None or steal1 is None else (steal1 - steal0) / walls[-1])
     order = np.argsort(walls)
     wall = float(walls[order[len(order) // 2]])             # the median repetition
     sim_rate = float(sim_rates[order[len(order) // 2]])
     phases = {k: v / (steps * repeats) for k, v in sph.phase_seconds().items()}
     rate = state.n * steps / wall
+    rates = [state.n * steps / w for w in walls]
+    given = [_rate_on_cpus_given(r, threads, st) for r, st in zip(rates, steals)]
     # the peak of the run-like part only: the diagnostics below (a second tree with its own
     # output arrays) would add ~0.1 kB per particle that no run allocates
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -109,8 +159,14 @@ def benchmark(n: int, threads: int, steps: int | None = None, target_seconds: fl
         "team_size": sph.thread_report()[1],
         "steps": steps,
         "repeats": repeats,
-        "rates": [state.n * steps / w for w in walls],
+        "rates": rates,
         "simulated_rates": sim_rates,
+        # CPUs the hypervisor took, mean over each repetition (None: not reported here), and
+        # each repetition's rate had the host run all threads' CPUs (None: unknown)
+        "steal_cpus": steals,
+        "rates_on_cpus_given": given,
+        "steal_cpus_median": _median_known(steals),
+        "particle_steps_per_second_on_cpus_given": _median_known(given),
         "wall_seconds": wall,
         "particle_steps_per_second": rate,
         "particle_steps_per_second_per_core": rate / threads,
@@ -139,6 +195,12 @@ def benchmark(n: int, threads: int, steps: int | None = None, target_seconds: fl
     }
 
 
+def _median_known(values):
+    """The upper-middle of the values that are not None (None if there are none)."""
+    known = sorted(v for v in values if v is not None)
+    return float(known[len(known) // 2]) if known else None
+
+
 def benchmark_in_subprocess(n: int, threads: int, repeats: int = 3) -> dict:
     """``benchmark(n, threads)`` in a fresh Python process (its own peak RSS)."""
     code = ("import json, sys; from pyexp import bench, memory; "
@@ -157,7 +219,9 @@ def pooled(rounds_of_a_point: list[dict]) -> dict:
     ``simulated_seconds_per_wall_second`` are their medians (the upper middle one, an actual
     timing, as ``benchmark`` takes it) and ``best_...`` their maxima (the machine's cores are
     shared, and contention only ever slows a run down, so the best is the code on an idle
-    machine and the median what a run meets); ``peak_rss_bytes`` is the largest of the rounds;
+    machine and the median what a run meets); the hypervisor's steal and the rates on the CPUs
+    the host gave are pooled and their medians taken the same way (repetitions where they are
+    unknown left out); ``peak_rss_bytes`` is the largest of the rounds;
     the per-phase seconds and the other figures are those of the round whose own rate is the
     median round's. A single round is returned as it is, with its best added."""
     if not rounds_of_a_point:
@@ -175,6 +239,11 @@ def pooled(rounds_of_a_point: list[dict]) -> dict:
     sim_median = float(sorted(sim_rates)[len(sim_rates) // 2])
     row["rates"] = rates
     row["simulated_rates"] = sim_rates
+    row["steal_cpus"] = [x for r in rounds_of_a_point for x in r.get("steal_cpus", [])]
+    row["rates_on_cpus_given"] = [x for r in rounds_of_a_point
+                                  for x in r.get("rates_on_cpus_given", [])]
+    row["steal_cpus_median"] = _median_known(row["steal_cpus"])
+    row["particle_steps_per_second_on_cpus_given"] = _median_known(row["rates_on_cpus_given"])
     row["particle_steps_per_second"] = median
     row["particle_steps_per_second_per_core"] = median / row["threads"]
     row["seconds_per_step"] = row["n"] / median
@@ -185,6 +254,86 @@ def pooled(rounds_of_a_point: list[dict]) -> dict:
     row["peak_rss_bytes"] = max(r["peak_rss_bytes"] for r in rounds_of_a_point)
     row["bytes_per_particle"] = row["peak_rss_bytes"] / row["n"]
     return row
+
+
+def paired_efficiency(n: int = REFERENCE_PARTICLES, threads: tuple = (1, 2), pairs: int = 4,
+                      target_seconds: float = 10.0, radius: float = 50e3, seed: int = 0,
+                      echo=None) -> dict:
+    """Parallel efficiency from ``threads[0]`` to ``threads[1]`` measured in pairs of blocks in
+    one process, in the order A B B A, then B A A B, and so on (a drift of the machine's speed
+    within a pair cancels to first order): each block is the same whole number of gravity
+    intervals of the same run, so both thread counts do the same work on the same particles
+    within a minute of each other. Separate processes at different minutes cannot do that on
+    a shared host whose speed moves by 1.3x within a minute with no steal at all (measured).
+    Per pair: the wall-clock efficiency (mean rate of the B blocks over that of the A blocks,
+    per thread) and the same on the CPUs the host gave (steal removed, see
+    ``_rate_on_cpus_given``); the result has their medians (upper middle) and every block."""
+    few, many = (int(t) for t in threads)
+    if n < 100:
+        raise ValueError(f"n = {n} particles is too small to benchmark (>= 100)")
+    if not 1 <= few < many:
+        raise ValueError(f"threads = {threads} must be two counts, 1 <= the first < the second")
+    if pairs < 1:
+        raise ValueError(f"pairs = {pairs} must be >= 1")
+    sph.set_threads(many)
+    state = _colliding_spheres(n, radius, seed)
+    sph.kernels().invalidate_neighbours()
+    sph.derivatives(state)
+    sph.advance(state, 1)                             # first gravity evaluation, not timed
+    t0 = time.perf_counter()
+    warm = sph.advance(state, 1)
+    one_step = time.perf_counter() - t0
+    k = _gravity_interval(state, warm["dt"])
+    steps = k * max(1, int(np.ceil(target_seconds / max(one_step, 1e-6) / k)))
+
+    def block(t):
+        sph.set_threads(t)
+        steal0 = host_steal_seconds()
+        t0 = time.perf_counter()
+        sph.advance(state, steps)
+        wall = time.perf_counter() - t0
+        steal1 = host_steal_seconds()
+        steal = None if steal0 is None or steal1 is None else (steal1 - steal0) / wall
+        rate = state.n * steps / wall
+        return {"threads": t, "wall_seconds": wall, "rate": rate, "steal_cpus": steal,
+                "rate_on_cpus_given": _rate_on_cpus_given(rate, t, steal)}
+
+    blocks, wall_eff, given_eff = [], [], []
+    for p in range(pairs):
+        order = (few, many, many, few) if p % 2 == 0 else (many, few, few, many)
+        these = [block(t) for t in order]
+        blocks.append(these)
+
+        def mean(key, t):
+            values = [b[key] for b in these if b["threads"] == t]
+            return None if any(v is None for v in values) else sum(values) / len(values)
+
+        wall_eff.append(mean("rate", many) / mean("rate", few) / (many / few))
+        a, b = mean("rate_on_cpus_given", few), mean("rate_on_cpus_given", many)
+        given_eff.append(None if a is None or b is None else b / a / (many / few))
+        if echo is not None:
+            echo(f"  pair {p + 1}/{pairs}: " + ", ".join(
+                f"{x['threads']} thr {x['rate']:.3e}" + (f" (steal {x['steal_cpus']:.2f})"
+                                                         if x["steal_cpus"] is not None else "")
+                for x in these) + f" -> {100 * wall_eff[-1]:.0f} %"
+                + (f", {100 * given_eff[-1]:.0f} % on the CPUs given"
+                   if given_eff[-1] is not None else ""))
+    return {"n": state.n, "threads": [few, many], "pairs": pairs, "steps_per_block": steps,
+            "efficiency": _median_known(wall_eff),
+            "efficiency_on_cpus_given": _median_known(given_eff),
+            "pair_efficiencies": wall_eff, "pair_efficiencies_on_cpus_given": given_eff,
+            "blocks": blocks, "physics": PHYSICS}
+
+
+def parallel_efficiency_on_cpus_given(few: dict, many: dict) -> float | None:
+    """Speed-up per thread from point ``few`` to ``many`` (rows of ``benchmark`` or ``pooled``)
+    with each rate taken on the CPUs the host gave, i.e. with the hypervisor's steal removed;
+    None where the steal is not reported."""
+    a = few.get("particle_steps_per_second_on_cpus_given")
+    b = many.get("particle_steps_per_second_on_cpus_given")
+    if a is None or b is None:
+        return None
+    return (b / a) / (many["threads"] / few["threads"])
 
 
 def main_table(ns=(20_000, 100_000), threads=(1, 2), as_json=False, echo=print,
@@ -212,12 +361,12 @@ def main_table(ns=(20_000, 100_000), threads=(1, 2), as_json=False, echo=print,
     rows = [pooled(measured[point]) for point in points]
     if not as_json:
         echo("seconds per step by phase (gravity amortised over k steps); python: per step between "
-             f"chunks of {OutputConfig().chunk_steps}"
+             f"chunks of {OutputConfig().chunk_steps}; steal: CPUs the hypervisor took meanwhile"
              + (f"; median of {rounds} interleaved rounds x {repeats} repetitions, best in "
                 "brackets" if rounds > 1 else ""))
         echo(f"{'N':>8} {'thr':>3} {'p-steps/s':>10} {'/core':>9} {'sim s/s':>7} {'dt s':>6} "
              f"{'nbrs':>5} " + " ".join(f"{h:>7}" for h in short) + f" {'python':>7} {'k':>4} "
-             f"{'B/part':>7} {'ref h':>6}" + (f" {'(best p-steps/s, sim s/s)':>26}" if rounds > 1 else ""))
+             f"{'B/part':>7} {'ref h':>6} {'steal':>5}" + (f" {'(best p-steps/s, sim s/s)':>26}" if rounds > 1 else ""))
     for r in rows:
         if as_json:
             echo(json.dumps(r))
@@ -228,7 +377,9 @@ def main_table(ns=(20_000, 100_000), threads=(1, 2), as_json=False, echo=print,
                  f"{r['simulated_seconds_per_wall_second']:>7.3f} {r['dt']:>6.3f} "
                  f"{r['mean_neighbours']:>5.1f} " + " ".join(f"{p[k]:>7.4f}" for k in names)
                  + f" {r['python_seconds_per_step']:>7.5f} {r['steps_per_gravity_evaluation']:>4.0f} "
-                 f"{r['bytes_per_particle']:>7.0f} {r['reference_run_projected_hours']:>6.1f}"
+                 f"{r['bytes_per_particle']:>7.0f} {r['reference_run_projected_hours']:>6.1f} "
+                 + (f"{r['steal_cpus_median']:>5.2f}" if r.get("steal_cpus_median") is not None
+                    else f"{'-':>5}")
                  + (f" ({r['best_particle_steps_per_second']:.3e}, "
                     f"{r['best_simulated_seconds_per_wall_second']:.3f})" if rounds > 1 else ""))
     if not as_json:
@@ -242,6 +393,11 @@ def main_table(ns=(20_000, 100_000), threads=(1, 2), as_json=False, echo=print,
                         / by_t[t1]["best_particle_steps_per_second"]) / (tmax / t1)
                 echo(f"parallel efficiency at N = {n}: {100 * eff:.0f} % ({t1} -> {tmax} threads)"
                      + (f"; {100 * best:.0f} % between the best timings" if rounds > 1 else ""))
+                given = parallel_efficiency_on_cpus_given(by_t[t1], by_t[tmax])
+                if given is not None:
+                    echo(f"  on the CPU time the host gave: {100 * given:.0f} % (hypervisor steal, "
+                         f"median: {by_t[t1]['steal_cpus_median']:.2f} CPUs at {t1} thread(s), "
+                         f"{by_t[tmax]['steal_cpus_median']:.2f} at {tmax})")
         if len(ns) > 1:
             for t in threads:
                 by_n = {r["n_requested"]: r for r in rows if r["threads"] == t}

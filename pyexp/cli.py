@@ -111,12 +111,34 @@ def cmd_bench(args) -> int:
     from . import bench
 
     _positive = [("n", args.n), ("threads", args.threads), ("repeats", [args.repeats]),
-                 ("rounds", [args.rounds])]
+                 ("rounds", [args.rounds]), ("pairs", [args.pairs])]
     for name, values in _positive:
         for v in values or []:
             if v < 1:
                 print(f"pyexp bench: --{name} {v} must be >= 1", file=sys.stderr)
                 return 2
+    if args.efficiency:
+        ns = args.n or [100_000]
+        threads = sorted(set(args.threads or [1, 2]))
+        if len(threads) != 2:
+            print(f"pyexp bench --efficiency: --threads {threads} must name two thread counts",
+                  file=sys.stderr)
+            return 2
+        for n in ns:
+            if not args.json:
+                print(f"N = {n}: {threads[0]} against {threads[1]} threads, {args.pairs} pairs "
+                      "of blocks in one process")
+            r = bench.paired_efficiency(n, tuple(threads), pairs=args.pairs,
+                                        echo=None if args.json else print)
+            if args.json:
+                print(json.dumps(r))
+            else:
+                given = r["efficiency_on_cpus_given"]
+                print(f"parallel efficiency at N = {r['n']}, median of {r['pairs']} pairs: "
+                      f"{100 * r['efficiency']:.0f} % wall clock"
+                      + (f", {100 * given:.0f} % on the CPU time the host gave"
+                         if given is not None else ""))
+        return 0
     ns = args.n or [20_000, 100_000]
     threads = args.threads or [1, 2]
     bench.main_table(ns, threads, as_json=args.json, repeats=args.repeats, rounds=args.rounds)
@@ -562,6 +584,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rounds", type=int, default=1,
                    help="measure every point this many times, interleaved, and pool them "
                         "(median and best; default 1)")
+    p.add_argument("--efficiency", action="store_true",
+                   help="instead: the parallel efficiency from pairs of blocks at two thread "
+                        "counts in one process (default N = 1e5, 1 and 2 threads)")
+    p.add_argument("--pairs", type=int, default=4,
+                   help="pairs of blocks for --efficiency (default 4)")
     p.set_defaults(func=cmd_bench)
     return parser
 

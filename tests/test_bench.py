@@ -112,3 +112,86 @@ def test_zero_rounds_refused_before_any_compute(monkeypatch):
     monkeypatch.setattr(bench, "benchmark", no_compute)
     with pytest.raises(ValueError, match="rounds = 0"):
         bench.main_table(ns=(20_000,), threads=(1,), rounds=0, echo=lambda *_: None)
+
+
+def test_host_steal_is_read_from_the_kernels_cpu_line(tmp_path, monkeypatch):
+    import os
+
+    stat = tmp_path / "stat"
+    # user nice system idle iowait irq softirq steal guest guest_nice
+    stat.write_text("cpu  100 0 50 1000 0 0 0 250 0 0\ncpu0 50 0 25 500 0 0 0 125 0 0\n")
+    monkeypatch.setattr(bench, "_PROC_STAT", str(stat))
+    assert bench.host_steal_seconds() == pytest.approx(250 / os.sysconf("SC_CLK_TCK"))
+    stat.write_text("intr 12 3\n")
+    assert bench.host_steal_seconds() is None
+    monkeypatch.setattr(bench, "_PROC_STAT", str(tmp_path / "absent"))
+    assert bench.host_steal_seconds() is None
+
+
+def test_rates_on_the_cpus_the_host_gave():
+    # two threads at 4.5e5 while the host took half a CPU: 6e5 had it run both
+    assert bench._rate_on_cpus_given(4.5e5, 2, 0.5) == pytest.approx(6.0e5)
+    assert bench._rate_on_cpus_given(3.0e5, 1, 0.0) == pytest.approx(3.0e5)
+    assert bench._rate_on_cpus_given(3.0e5, 1, None) is None
+    assert bench._rate_on_cpus_given(3.0e5, 1, 1.0) is None       # nothing of ours ran
+    few = {"threads": 1, "particle_steps_per_second_on_cpus_given": 3.0e5}
+    many = {"threads": 2, "particle_steps_per_second_on_cpus_given": 5.4e5}
+    assert bench.parallel_efficiency_on_cpus_given(few, many) == pytest.approx(0.9)
+    assert bench.parallel_efficiency_on_cpus_given(few, {"threads": 2}) is None
+
+
+def test_benchmark_records_the_steal_of_every_repetition(row):
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("/proc/stat is Linux's")
+    assert len(row["steal_cpus"]) == row["repeats"]
+    for rate, steal, given in zip(row["rates"], row["steal_cpus"], row["rates_on_cpus_given"]):
+        assert 0.0 <= steal
+        if steal < row["threads"]:
+            assert given == pytest.approx(rate * row["threads"] / (row["threads"] - steal))
+    assert row["steal_cpus_median"] == pytest.approx(sorted(row["steal_cpus"])[1])
+
+
+def test_rounds_pool_the_steal_and_the_rates_on_the_cpus_given():
+    rounds = [_round([1.0e5, 2.0e5, 3.0e5]), _round([4.0e5, 5.0e5, 6.0e5])]
+    rounds[0].update(steal_cpus=[0.5, 0.0, None], rates_on_cpus_given=[1.33e5, 2.0e5, None])
+    rounds[1].update(steal_cpus=[0.2, 0.1, 0.0], rates_on_cpus_given=[4.4e5, 5.3e5, 6.0e5])
+    row = bench.pooled(rounds)
+    assert row["steal_cpus"] == [0.5, 0.0, None, 0.2, 0.1, 0.0]
+    assert row["steal_cpus_median"] == pytest.approx(0.1)        # of the five known
+    assert row["particle_steps_per_second_on_cpus_given"] == pytest.approx(4.4e5)
+
+
+def test_paired_efficiency_is_the_ratio_of_its_own_blocks():
+    r = bench.paired_efficiency(3000, (1, 2), pairs=2, target_seconds=0.2)
+    assert [[b["threads"] for b in pair] for pair in r["blocks"]] == [[1, 2, 2, 1], [2, 1, 1, 2]]
+    for pair, eff in zip(r["blocks"], r["pair_efficiencies"]):
+        one = [b["rate"] for b in pair if b["threads"] == 1]
+        two = [b["rate"] for b in pair if b["threads"] == 2]
+        assert eff == pytest.approx(sum(two) / sum(one) / 2)
+        for b in pair:      # every block the same steps: rate x wall is the same work
+            assert b["rate"] * b["wall_seconds"] == pytest.approx(r["n"] * r["steps_per_block"])
+    assert r["efficiency"] == pytest.approx(max(r["pair_efficiencies"]))   # upper middle of 2
+    assert r["steps_per_block"] % 1 == 0 and r["steps_per_block"] >= 1
+
+
+def test_paired_efficiency_refuses_bad_arguments_before_any_compute(monkeypatch):
+    def no_compute(*args, **kwargs):
+        raise AssertionError("bodies were built before the arguments were checked")
+
+    monkeypatch.setattr(bench, "_colliding_spheres", no_compute)
+    with pytest.raises(ValueError, match=r"threads = \(2, 2\)"):
+        bench.paired_efficiency(3000, (2, 2))
+    with pytest.raises(ValueError, match="pairs = 0"):
+        bench.paired_efficiency(3000, (1, 2), pairs=0)
+    with pytest.raises(ValueError, match="n = 50"):
+        bench.paired_efficiency(50, (1, 2))
+
+
+def test_cli_efficiency_needs_two_thread_counts(capsys):
+    from pyexp import cli
+
+    assert cli.main(["bench", "--efficiency", "--threads", "2"]) == 2
+    assert "two thread counts" in capsys.readouterr().err
+    assert cli.main(["bench", "--efficiency", "--pairs", "0"]) == 2
