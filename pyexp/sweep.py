@@ -124,10 +124,14 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         tables = [cfg.resolved_tables(c) for c in todo]
         bar = _Bar(progress, len(configs), skipped)
         if engine == "local":
-            results = _local(tables, str(ws), workers, threads_per_run, retries)
+            finished = _local(tables, str(ws), workers, threads_per_run, retries)
         else:
-            results = _dask(tables, str(ws), workers, threads_per_run, scheduler, retries)
-        for conf, payload in zip(todo, results):
+            finished = _dask(tables, str(ws), workers, threads_per_run, scheduler, retries)
+        # each run is catalogued as it finishes (not when the whole sweep has), so that the
+        # catalogue and the progress bar follow a sweep of hours, and an interrupted one loses
+        # nothing from its catalogue either
+        for i, payload in finished:
+            conf = todo[i]
             if isinstance(payload, BaseException):
                 failed.append((cfg.run_id(conf), f"{type(payload).__name__}: {payload}"))
                 bar.update()
@@ -161,11 +165,11 @@ class _Bar:
 
 
 def _local(tables, workspace, workers, threads, retries):
-    """A process pool (spawned processes: OpenMP does not survive fork). A broken pool (a lost
-    worker) is rebuilt and the unfinished runs resubmitted, up to ``retries`` times."""
+    """A process pool (spawned processes: OpenMP does not survive fork), yielding (index,
+    record or exception) as the runs finish. A broken pool (a lost worker) is rebuilt and the
+    unfinished runs resubmitted, up to ``retries`` times."""
     import multiprocessing  # noqa: PLC0415
 
-    results = [None] * len(tables)
     pending = list(range(len(tables)))
     attempts = {i: 0 for i in pending}
     context = multiprocessing.get_context("spawn")
@@ -177,17 +181,18 @@ def _local(tables, workspace, workers, threads, retries):
             for fut in as_completed(futures):
                 i = futures[fut]
                 try:
-                    results[i] = fut.result()
+                    payload = fut.result()
                 except BrokenProcessPool as exc:
                     attempts[i] += 1
                     if attempts[i] > retries:
-                        results[i] = exc
+                        yield i, exc
                     else:
                         lost.append(i)
+                    continue
                 except Exception as exc:  # noqa: BLE001  (reported per run, the sweep goes on)
-                    results[i] = exc
+                    payload = exc
+                yield i, payload
         pending = lost
-    return results
 
 
 def _worker_init(threads):
@@ -196,6 +201,7 @@ def _worker_init(threads):
 
 def _dask(tables, workspace, workers, threads, scheduler, retries):
     from dask.distributed import Client, LocalCluster  # noqa: PLC0415
+    from dask.distributed import as_completed as as_completed_dask  # noqa: PLC0415
 
     cluster = None
     if scheduler:
@@ -206,15 +212,15 @@ def _dask(tables, workspace, workers, threads, scheduler, retries):
                                env={"OMP_NUM_THREADS": str(threads)})
         client = Client(cluster)
     try:
-        futures = [client.submit(_run_one, t, workspace, threads, retries=retries, pure=False,
-                                 key=f"run-{cfg.run_id(cfg.from_dict(t))}") for t in tables]
-        results = []
-        for fut in futures:
+        futures = {client.submit(_run_one, t, workspace, threads, retries=retries, pure=False,
+                                 key=f"run-{cfg.run_id(cfg.from_dict(t))}"): i
+                   for i, t in enumerate(tables)}
+        for fut in as_completed_dask(futures):
             try:
-                results.append(fut.result())
+                payload = fut.result()
             except Exception as exc:  # noqa: BLE001
-                results.append(exc)
-        return results
+                payload = exc
+            yield futures[fut], payload
     finally:
         client.close()
         if cluster is not None:

@@ -93,3 +93,23 @@ def test_local_engine_and_the_command_line(env, capsys):
     assert len(runs) == 2 and all(r["status"] == "done" for r in runs)
     assert cli.main(["sweep", "--workspace", str(env), "--v-imp", "100,fast"]) == 2
     assert "must be a comma-separated list of numbers" in capsys.readouterr().err
+
+
+def test_each_run_is_catalogued_as_it_finishes_not_when_the_sweep_has(env, monkeypatch):
+    # one worker, three runs: when the first row is written the later runs are not done yet
+    # (before, every row was written once the whole sweep had finished)
+    from pyexp.simulation import done_record
+
+    configs = sweep.grid(BASE, v_imp=[100.0, 150.0, 200.0])
+    done_when_recorded = []
+    record = sweep._record_in_catalogue
+
+    def counting(cat, payload):
+        done_when_recorded.append(sum(done_record(d) is not None for d in env.glob("*/")))
+        record(cat, payload)
+
+    monkeypatch.setattr(sweep, "_record_in_catalogue", counting)
+    report = sweep.sweep(configs, env, engine="local", workers=1, progress=False)
+    assert report.failed == [] and report.computed == 3
+    assert done_when_recorded[0] < 3, done_when_recorded
+    assert len(_rows(env)[0]) == 3
