@@ -96,10 +96,13 @@ class Catalogue:
         return list(self.db.query(sql, params or []))
 
     def final_table(self) -> list:
-        """One row per run: its parameters and its outcome at the latest measured time."""
+        """One row per run: its parameters, how far it got and with which scheme (``t``: the
+        simulated time reached, s; ``stop_reason``: why it stopped, e.g. the early stop, before
+        ``t_end``), and its outcome at the latest measured time."""
         return self.query(
             "SELECT r.run_id, r.status, r.v_imp, r.theta_imp, r.n_particles, r.radius, r.material,"
-            " r.friction_angle, r.t_end, r.seed, r.steps, r.wall_seconds, r.code_version,"
+            " r.friction_angle, r.t_end, r.t, r.scheme, r.stop_reason, r.seed, r.steps,"
+            " r.wall_seconds, r.threads, r.code_version,"
             " r.max_damage_at_contact, o.t AS outcome_t, o.m_lr_ratio, o.m_2nd_ratio, o.a, o.b,"
             " o.c, o.b_a, o.c_a, o.shape_class, o.hit_and_run, o.n_lr FROM runs r"
             " LEFT JOIN outcomes o ON o.run_id = r.run_id"

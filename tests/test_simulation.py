@@ -106,7 +106,12 @@ def test_tiny_run_lands_in_the_catalogue_with_its_outcome(finished):
     assert [o["t"] for o in outcomes] == [150.0, 300.0]
     assert 0 < outcomes[-1]["m_lr_ratio"] <= 2.0 + 1e-9
     assert outcomes[-1]["shape_class"]
-    assert len(cat.final_table()) == 1
+    final = cat.final_table()
+    assert len(final) == 1
+    # the export says how far the run got and with which scheme, beside its outcome
+    assert final[0]["t"] == pytest.approx(300.0) and final[0]["t_end"] == 300.0
+    assert final[0]["scheme"] == record["scheme"] and final[0]["threads"] == record["threads"]
+    assert final[0]["outcome_t"] == 300.0 and final[0]["b_a"] == outcomes[-1]["b_a"]
     cat.close()
     run_dir = result.run_dir
     assert (run_dir / "config.toml").exists() and cfg.load(run_dir / "config.toml") == tiny()
