@@ -57,6 +57,9 @@ def grid(base: cfg.RunConfig, v_imp=None, theta_imp=None, n_total=None, friction
 
 @dataclass
 class SweepReport:
+    """What a sweep did: ``records`` and ``failed`` of the computed runs are in the order the
+    runs finished (after those already done), not in the order of the configurations."""
+
     total: int
     skipped: int
     computed: int
@@ -130,17 +133,22 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         # each run is catalogued as it finishes (not when the whole sweep has), so that the
         # catalogue and the progress bar follow a sweep of hours, and an interrupted one loses
         # nothing from its catalogue either
-        for i, payload in finished:
-            conf = todo[i]
-            if isinstance(payload, BaseException):
-                failed.append((cfg.run_id(conf), f"{type(payload).__name__}: {payload}"))
+        try:
+            for i, payload in finished:
+                conf = todo[i]
+                if isinstance(payload, BaseException):
+                    failed.append((cfg.run_id(conf), f"{type(payload).__name__}: {payload}"))
+                    bar.update()
+                    continue
+                _record_in_catalogue(cat, payload)
+                records.append(payload["record"])
+                if payload["status"] != "done":
+                    failed.append((payload["record"]["run_id"], payload["record"].get("error")))
                 bar.update()
-                continue
-            _record_in_catalogue(cat, payload)
-            records.append(payload["record"])
-            if payload["status"] != "done":
-                failed.append((payload["record"]["run_id"], payload["record"].get("error")))
-            bar.update()
+        finally:
+            # a failure here (say, in writing the catalogue) must not leave the pool running
+            # the queued runs, nor a Dask cluster up, until the generator is collected
+            finished.close()
         bar.close()
     finally:
         cat.close()
@@ -178,21 +186,34 @@ def _local(tables, workspace, workers, threads, retries):
                                  initializer=_worker_init, initargs=(threads,)) as pool:
             futures = {pool.submit(_run_one, tables[i], workspace, threads): i for i in pending}
             lost = []
-            for fut in as_completed(futures):
-                i = futures[fut]
-                try:
-                    payload = fut.result()
-                except BrokenProcessPool as exc:
-                    attempts[i] += 1
-                    if attempts[i] > retries:
-                        yield i, exc
-                    else:
-                        lost.append(i)
-                    continue
-                except Exception as exc:  # noqa: BLE001  (reported per run, the sweep goes on)
-                    payload = exc
-                yield i, payload
+            try:
+                yield from _completed_in_pool(futures, attempts, retries, lost)
+            except GeneratorExit:
+                # the consumer stopped (an error, an interrupt): the queued runs are dropped
+                # (the next sweep computes them); leaving the block waits for those already
+                # running, whose checkpoints a later sweep would resume from anyway
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
         pending = lost
+
+
+def _completed_in_pool(futures, attempts, retries, lost):
+    """(index, record or exception) of each future of one pool as it completes; runs lost
+    with the pool (BrokenProcessPool) go to ``lost`` for a new pool while they have retries."""
+    for fut in as_completed(futures):
+        i = futures[fut]
+        try:
+            payload = fut.result()
+        except BrokenProcessPool as exc:
+            attempts[i] += 1
+            if attempts[i] > retries:
+                yield i, exc
+            else:
+                lost.append(i)
+            continue
+        except Exception as exc:  # noqa: BLE001  (reported per run, the sweep goes on)
+            payload = exc
+        yield i, payload
 
 
 def _worker_init(threads):

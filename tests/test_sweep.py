@@ -113,3 +113,25 @@ def test_each_run_is_catalogued_as_it_finishes_not_when_the_sweep_has(env, monke
     assert report.failed == [] and report.computed == 3
     assert done_when_recorded[0] < 3, done_when_recorded
     assert len(_rows(env)[0]) == 3
+
+
+def test_a_failure_while_cataloguing_stops_the_queued_runs(env, monkeypatch):
+    # the first catalogue write fails: the sweep raises, and the runs still queued are dropped
+    # rather than computed by a pool left behind (one worker: the failed first run, the one
+    # running and the two in the pool's call queue can be done, not the fifth)
+    from pyexp.simulation import done_record
+
+    configs = sweep.grid(BASE, v_imp=[100.0, 125.0, 150.0, 175.0, 200.0])
+
+    def failing(cat, payload):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(sweep, "_record_in_catalogue", failing)
+    import multiprocessing
+
+    with pytest.raises(RuntimeError, match="disk full"):
+        sweep.sweep(configs, env, engine="local", workers=1, progress=False)
+    # no worker is left computing behind the error (so the count below is final)
+    assert multiprocessing.active_children() == []
+    done = sum(done_record(d) is not None for d in env.glob("*/"))
+    assert 1 <= done <= 4, done
