@@ -12,10 +12,12 @@ one tree evaluation's build and walk times and interactions per second, the Pyth
 does between chunks (finite check and conserved-quantity row, per step at the default chunk
 length), peak RSS and bytes per particle, and the reference run's projected wall time.
 The CPU time the hypervisor took from this virtual machine during each timed repetition (the
-"steal" of /proc/stat) is recorded with it, and each rate also given per CPU-second the host
-actually ran: on a shared host two busy threads can lose up to a whole CPU to other tenants
-(measured here: 0 to 0.98 CPUs within minutes), which no code can scale through, and the
-wall-clock parallel efficiency then says more about the host than about the code.
+"steal" of /proc/stat) is recorded with it, and each rate also scaled to what it would have
+been had the host run all the threads' CPUs: on a shared host two busy threads can lose a
+large part of a CPU to other tenants (seen here: 0.46 and 0.98 CPUs in single blocks of
+15-30 s), and the wall-clock parallel efficiency then says more about the host than about the
+code. The steal is the whole machine's, all attributed to the benchmark's threads: with fewer
+threads than CPUs, steal on a CPU the benchmark does not use over-corrects its rate.
 ``main_table`` measures every (N, threads) in a fresh process, so that each peak RSS is that
 configuration's own.
 """
@@ -261,13 +263,18 @@ def paired_efficiency(n: int = REFERENCE_PARTICLES, threads: tuple = (1, 2), pai
                       echo=None) -> dict:
     """Parallel efficiency from ``threads[0]`` to ``threads[1]`` measured in pairs of blocks in
     one process, in the order A B B A, then B A A B, and so on (a drift of the machine's speed
-    within a pair cancels to first order): each block is the same whole number of gravity
-    intervals of the same run, so both thread counts do the same work on the same particles
-    within a minute of each other. Separate processes at different minutes cannot do that on
-    a shared host whose speed moves by 1.3x within a minute with no steal at all (measured).
-    Per pair: the wall-clock efficiency (mean rate of the B blocks over that of the A blocks,
-    per thread) and the same on the CPUs the host gave (steal removed, see
-    ``_rate_on_cpus_given``); the result has their medians (upper middle) and every block."""
+    within a pair cancels to first order): every block is the same number of steps, a whole
+    gravity interval k at the start (sized so that a block at the larger thread count takes
+    about ``target_seconds``; one at the smaller takes proportionally longer), of the same run,
+    so both thread counts do nearly the same work on the same particles within a minute or two
+    of each other. Separate processes at different minutes cannot do that on a shared host
+    whose one-thread speed moved by 1.2x between blocks of one pair with no steal at all
+    (docs/performance.md). Each block records its tree evaluations and the threads that ran
+    (the interval adapts as the run goes, so a pair whose blocks differ in tree evaluations is
+    flagged in ``pair_equal_work``). Per pair: the wall-clock efficiency (mean rate of the
+    blocks at the larger count over that at the smaller, per thread) and the same on the CPUs
+    the host gave (steal removed, see ``_rate_on_cpus_given``); the result has their medians
+    (upper middle), their means, and every block."""
     few, many = (int(t) for t in threads)
     if n < 100:
         raise ValueError(f"n = {n} particles is too small to benchmark (>= 100)")
@@ -290,15 +297,17 @@ def paired_efficiency(n: int = REFERENCE_PARTICLES, threads: tuple = (1, 2), pai
         sph.set_threads(t)
         steal0 = host_steal_seconds()
         t0 = time.perf_counter()
-        sph.advance(state, steps)
+        result = sph.advance(state, steps)
         wall = time.perf_counter() - t0
         steal1 = host_steal_seconds()
         steal = None if steal0 is None or steal1 is None else (steal1 - steal0) / wall
-        rate = state.n * steps / wall
-        return {"threads": t, "wall_seconds": wall, "rate": rate, "steal_cpus": steal,
+        rate = state.n * result["steps"] / wall
+        return {"threads": t, "team_size": sph.thread_report()[1], "steps": result["steps"],
+                "gravity_evaluations": result["gravity_evaluations"], "wall_seconds": wall,
+                "rate": rate, "steal_cpus": steal,
                 "rate_on_cpus_given": _rate_on_cpus_given(rate, t, steal)}
 
-    blocks, wall_eff, given_eff = [], [], []
+    blocks, wall_eff, given_eff, equal_work = [], [], [], []
     for p in range(pairs):
         order = (few, many, many, few) if p % 2 == 0 else (many, few, few, many)
         these = [block(t) for t in order]
@@ -311,17 +320,21 @@ def paired_efficiency(n: int = REFERENCE_PARTICLES, threads: tuple = (1, 2), pai
         wall_eff.append(mean("rate", many) / mean("rate", few) / (many / few))
         a, b = mean("rate_on_cpus_given", few), mean("rate_on_cpus_given", many)
         given_eff.append(None if a is None or b is None else b / a / (many / few))
+        equal_work.append(len({x["gravity_evaluations"] for x in these}) == 1)
         if echo is not None:
             echo(f"  pair {p + 1}/{pairs}: " + ", ".join(
                 f"{x['threads']} thr {x['rate']:.3e}" + (f" (steal {x['steal_cpus']:.2f})"
                                                          if x["steal_cpus"] is not None else "")
                 for x in these) + f" -> {100 * wall_eff[-1]:.0f} %"
                 + (f", {100 * given_eff[-1]:.0f} % on the CPUs given"
-                   if given_eff[-1] is not None else ""))
+                   if given_eff[-1] is not None else "")
+                + ("" if equal_work[-1] else " (blocks differ in tree evaluations)"))
     return {"n": state.n, "threads": [few, many], "pairs": pairs, "steps_per_block": steps,
             "efficiency": _median_known(wall_eff),
             "efficiency_on_cpus_given": _median_known(given_eff),
+            "efficiency_mean": sum(wall_eff) / len(wall_eff),
             "pair_efficiencies": wall_eff, "pair_efficiencies_on_cpus_given": given_eff,
+            "pair_equal_work": equal_work,
             "blocks": blocks, "physics": PHYSICS}
 
 

@@ -119,6 +119,11 @@ def cmd_bench(args) -> int:
                 return 2
     if args.efficiency:
         ns = args.n or [100_000]
+        small = [n for n in ns if n < 100]
+        if small:
+            print(f"pyexp bench --efficiency: --n {small[0]} is too small to benchmark (>= 100)",
+                  file=sys.stderr)
+            return 2
         threads = sorted(set(args.threads or [1, 2]))
         if len(threads) != 2:
             print(f"pyexp bench --efficiency: --threads {threads} must name two thread counts",
@@ -135,7 +140,10 @@ def cmd_bench(args) -> int:
             else:
                 given = r["efficiency_on_cpus_given"]
                 print(f"parallel efficiency at N = {r['n']}, median of {r['pairs']} pairs: "
-                      f"{100 * r['efficiency']:.0f} % wall clock"
+                      f"{100 * r['efficiency']:.0f} % wall clock (mean "
+                      f"{100 * r['efficiency_mean']:.0f} %, pairs "
+                      f"{100 * min(r['pair_efficiencies']):.0f}-"
+                      f"{100 * max(r['pair_efficiencies']):.0f} %)"
                       + (f", {100 * given:.0f} % on the CPU time the host gave"
                          if given is not None else ""))
         return 0
@@ -586,7 +594,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(median and best; default 1)")
     p.add_argument("--efficiency", action="store_true",
                    help="instead: the parallel efficiency from pairs of blocks at two thread "
-                        "counts in one process (default N = 1e5, 1 and 2 threads)")
+                        "counts in one process (default N = 1e5, 1 and 2 threads; --repeats "
+                        "and --rounds do not apply)")
     p.add_argument("--pairs", type=int, default=4,
                    help="pairs of blocks for --efficiency (default 4)")
     p.set_defaults(func=cmd_bench)

@@ -150,7 +150,10 @@ def test_benchmark_records_the_steal_of_every_repetition(row):
         assert 0.0 <= steal
         if steal < row["threads"]:
             assert given == pytest.approx(rate * row["threads"] / (row["threads"] - steal))
-    assert row["steal_cpus_median"] == pytest.approx(sorted(row["steal_cpus"])[1])
+        else:
+            assert given is None
+    steals = sorted(row["steal_cpus"])
+    assert row["steal_cpus_median"] == pytest.approx(steals[len(steals) // 2])
 
 
 def test_rounds_pool_the_steal_and_the_rates_on_the_cpus_given():
@@ -166,14 +169,23 @@ def test_rounds_pool_the_steal_and_the_rates_on_the_cpus_given():
 def test_paired_efficiency_is_the_ratio_of_its_own_blocks():
     r = bench.paired_efficiency(3000, (1, 2), pairs=2, target_seconds=0.2)
     assert [[b["threads"] for b in pair] for pair in r["blocks"]] == [[1, 2, 2, 1], [2, 1, 1, 2]]
-    for pair, eff in zip(r["blocks"], r["pair_efficiencies"]):
+    for pair, eff, given, equal in zip(r["blocks"], r["pair_efficiencies"],
+                                       r["pair_efficiencies_on_cpus_given"], r["pair_equal_work"]):
         one = [b["rate"] for b in pair if b["threads"] == 1]
         two = [b["rate"] for b in pair if b["threads"] == 2]
         assert eff == pytest.approx(sum(two) / sum(one) / 2)
-        for b in pair:      # every block the same steps: rate x wall is the same work
-            assert b["rate"] * b["wall_seconds"] == pytest.approx(r["n"] * r["steps_per_block"])
+        # the same work in every block: the steps asked for, the threads asked for, and (the
+        # block being a whole gravity interval k) one tree evaluation each, the flag agreeing
+        assert [b["steps"] for b in pair] == [r["steps_per_block"]] * 4
+        assert [b["team_size"] for b in pair] == [b["threads"] for b in pair]
+        assert equal == (len({b["gravity_evaluations"] for b in pair}) == 1)
+        assert all(b["gravity_evaluations"] >= 1 for b in pair)
+        if given is not None:
+            g1 = [b["rate_on_cpus_given"] for b in pair if b["threads"] == 1]
+            g2 = [b["rate_on_cpus_given"] for b in pair if b["threads"] == 2]
+            assert given == pytest.approx(sum(g2) / sum(g1) / 2)
     assert r["efficiency"] == pytest.approx(max(r["pair_efficiencies"]))   # upper middle of 2
-    assert r["steps_per_block"] % 1 == 0 and r["steps_per_block"] >= 1
+    assert r["efficiency_mean"] == pytest.approx(sum(r["pair_efficiencies"]) / 2)
 
 
 def test_paired_efficiency_refuses_bad_arguments_before_any_compute(monkeypatch):
@@ -195,3 +207,5 @@ def test_cli_efficiency_needs_two_thread_counts(capsys):
     assert cli.main(["bench", "--efficiency", "--threads", "2"]) == 2
     assert "two thread counts" in capsys.readouterr().err
     assert cli.main(["bench", "--efficiency", "--pairs", "0"]) == 2
+    assert cli.main(["bench", "--efficiency", "--n", "50"]) == 2
+    assert "--n 50 is too small" in capsys.readouterr().err
