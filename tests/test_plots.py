@@ -147,3 +147,32 @@ def test_analysis_script_makes_every_figure(tmp_path, monkeypatch):
     _non_blank(out / "map.png")
     _non_blank(out / "compare.png")
     assert (out / "observed_stats.txt").exists()
+
+
+def test_conservation_report_measures_the_drifts_it_is_given(tmp_path):
+    import json
+    import runpy
+
+    script = Path(__file__).resolve().parents[1] / "analysis" / "conservation_report.py"
+    report = runpy.run_path(str(script))["run_report"]
+    run = tmp_path / "abc"
+    run.mkdir()
+    m, v, radius = 2.0e18, 100.0, 5.0e4
+    run.joinpath("run.json").write_text(json.dumps(
+        {"run_id": "abc", "v_imp": v, "theta_imp": 15.0, "n_particles": 2000, "radius": radius,
+         "status": "done", "scheme": "full physics"}))
+    header = "t,steps,dt,mass,px,py,pz,lx,ly,lz,kinetic,internal,elastic,potential,max_damage"
+    first = [0, 0, 1, m, 0, 0, 0, 0, 0, 1e24, 1e19, 0, 0, -1e21, 0]
+    # p moves by 3e-3 and 4e-3 of M_imp v_imp, L by 1e-3 of M_imp v_imp 2 R, E by 2 % of the
+    # impact's kinetic energy (shifted from kinetic to internal, and 2 % lost)
+    p_scale, l_scale, e_imp = m / 2 * v, m / 2 * v * 2 * radius, 0.5 * m / 4 * v**2
+    last = [1e5, 9, 1, m, 3e-3 * p_scale, 4e-3 * p_scale, 0, 0, 0, 1e24 + 1e-3 * l_scale,
+            1e19 - 0.5 * e_imp, 0.48 * e_imp, 0, -1e21, 1]
+    run.joinpath("conserved.csv").write_text(
+        "# units: ...\n" + header + "\n" + "\n".join(",".join(map(str, r)) for r in (first, last)))
+    r = report(run)
+    assert r["mass_change"] == 0.0
+    assert r["momentum_change"] == pytest.approx(5e-3)
+    assert r["angular_momentum_change"] == pytest.approx(1e-3)
+    assert r["energy_change"] == pytest.approx(-0.02)
+    assert report(tmp_path / "missing") is None
