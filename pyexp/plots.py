@@ -127,7 +127,10 @@ def outcome_maps(rows, out_path, v_esc: float, title: str = "", pdf: bool = Fals
         ax.set_ylabel("theta_imp (deg)")
         top = ax.secondary_xaxis("top", functions=(lambda v: v / v_esc, lambda r: r * v_esc))
         top.set_xlabel("v_imp / v_esc")
-    axes.flat[3].legend(fontsize=7, loc="upper right")
+    # below the maps, outside every axes: inside the class map it hid the fast oblique corner
+    # of the grid
+    handles, labels = axes.flat[3].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=5, fontsize=8)
     fig.suptitle(title or f"{len(done)} runs done, {len(missing)} not")
     return _save(fig, plt, out_path, pdf)
 
