@@ -88,6 +88,20 @@ def _colliding_spheres(n: int, radius: float, seed: int):
     return state
 
 
+def _warmed_up(n: int, threads: int, radius: float, seed: int):
+    """The benchmark's bodies on ``threads`` threads after their first lists, derivatives and
+    gravity evaluation (none of it timed), and one step timed: (state, the first derivatives'
+    info, that step's statistics, its wall seconds)."""
+    sph.set_threads(threads)
+    state = _colliding_spheres(n, radius, seed)
+    sph.kernels().invalidate_neighbours()
+    info = sph.derivatives(state)
+    sph.advance(state, 1)
+    t0 = time.perf_counter()
+    warm = sph.advance(state, 1)
+    return state, info, warm, time.perf_counter() - t0
+
+
 def _gravity_interval(state, dt: float) -> int:
     """Steps between two tree evaluations at step dt, as the integrator's accuracy control sets
     it (or the fixed gravity_every)."""
@@ -112,14 +126,7 @@ def benchmark(n: int, threads: int, steps: int | None = None, target_seconds: fl
         raise ValueError(f"threads = {threads} must be >= 1")
     if repeats < 1:
         raise ValueError(f"repeats = {repeats} must be >= 1")
-    sph.set_threads(threads)
-    state = _colliding_spheres(n, radius, seed)
-    sph.kernels().invalidate_neighbours()
-    info = sph.derivatives(state)                     # first lists and derivatives, not timed
-    sph.advance(state, 1)                             # first gravity evaluation, not timed
-    t0 = time.perf_counter()
-    warm = sph.advance(state, 1)
-    one_step = time.perf_counter() - t0
+    state, info, warm, one_step = _warmed_up(n, threads, radius, seed)
     k = _gravity_interval(state, warm["dt"])
     if steps is None:
         # whole multiples of the gravity interval, so that gravity is amortised as in a run
@@ -282,14 +289,7 @@ def paired_efficiency(n: int = REFERENCE_PARTICLES, threads: tuple = (1, 2), pai
         raise ValueError(f"threads = {threads} must be two counts, 1 <= the first < the second")
     if pairs < 1:
         raise ValueError(f"pairs = {pairs} must be >= 1")
-    sph.set_threads(many)
-    state = _colliding_spheres(n, radius, seed)
-    sph.kernels().invalidate_neighbours()
-    sph.derivatives(state)
-    sph.advance(state, 1)                             # first gravity evaluation, not timed
-    t0 = time.perf_counter()
-    warm = sph.advance(state, 1)
-    one_step = time.perf_counter() - t0
+    state, _, warm, one_step = _warmed_up(n, many, radius, seed)
     k = _gravity_interval(state, warm["dt"])
     steps = k * max(1, int(np.ceil(target_seconds / max(one_step, 1e-6) / k)))
 
