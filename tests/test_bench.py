@@ -141,11 +141,13 @@ def test_rates_on_the_cpus_the_host_gave():
 
 
 def test_benchmark_records_the_steal_of_every_repetition(row):
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        pytest.skip("/proc/stat is Linux's")
     assert len(row["steal_cpus"]) == row["repeats"]
+    if bench.host_steal_seconds() is None:
+        # a kernel without /proc/stat's steal: every figure that needs it is unknown, not 0
+        assert row["steal_cpus"] == [None] * row["repeats"]
+        assert row["rates_on_cpus_given"] == [None] * row["repeats"]
+        assert row["steal_cpus_median"] is None
+        return
     for rate, steal, given in zip(row["rates"], row["steal_cpus"], row["rates_on_cpus_given"]):
         assert 0.0 <= steal
         if steal < row["threads"]:
