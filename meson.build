@@ -98,3 +98,7 @@ py.install_sources(
   'pyexp/sweep.py',
   'pyexp/observed.py',
   subdir : 'pyexp')
+
+# The derived observed-shape table travels with the package, so `pyexp plot compare`
+# and `pyexp observed stats` work from any folder (catalog/README.md says how it is built).
+py.install_sources('catalog/observed_shapes.csv', subdir : 'pyexp/data')

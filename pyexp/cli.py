@@ -326,6 +326,30 @@ def cmd_sweep(args) -> int:
 
 
 DEFAULT_SHAPES = Path("..") / "shared" / "data" / "asteroid-shapes"   # from the project folder
+LOCAL_SHAPES_TABLE = Path("catalog") / "observed_shapes.csv"           # from the project folder
+
+
+def _shapes_table(given: str | None) -> Path:
+    """The observed-shape table: the one given; else the project's catalog/observed_shapes.csv
+    when run from the project folder (a table just rebuilt there wins); else the copy
+    installed with the package."""
+    if given:
+        return Path(given)
+    if LOCAL_SHAPES_TABLE.exists():
+        return LOCAL_SHAPES_TABLE
+    from importlib import resources
+
+    return Path(str(resources.files("pyexp").joinpath("data", "observed_shapes.csv")))
+
+
+def _lcdb_or_note(given: str) -> Path | None:
+    """The LCDB table if it is there; else None, after saying what the output leaves out."""
+    lcdb = Path(given)
+    if lcdb.exists():
+        return lcdb
+    print(f"pyexp: note: no LCDB table at {lcdb} (--lcdb): diameters come from the shape "
+          f"table alone and the lightcurve constraints are left out", file=sys.stderr)
+    return None
 
 
 def _observed_stats(args) -> int:
@@ -335,13 +359,13 @@ def _observed_stats(args) -> int:
 
     from . import observed
 
-    table = Path(args.shapes)
+    table = _shapes_table(args.shapes)
     if not table.exists():
         return _fail_input(f"no observed-shape table {table} (pyexp observed build)")
     with table.open(newline="") as handle:
         rows = list(csv.DictReader(handle))
-    lcdb = Path(args.lcdb)
-    sizes = observed.lcdb_diameters(lcdb) if lcdb.exists() else None
+    lcdb = _lcdb_or_note(args.lcdb)
+    sizes = observed.lcdb_diameters(lcdb) if lcdb else None
     for method in ("inertia", "caliper"):
         st = observed.shape_statistics(rows, method, args.min_diameter, sizes)
         q = lambda v: ", ".join(f"{x:.2f}" for x in np.percentile(v, [10, 25, 50, 75, 90]))  # noqa: E731
@@ -349,7 +373,7 @@ def _observed_stats(args) -> int:
               f"c/a < 0.6: {st['fraction_c_a_below_0_6']:.2f}")
         print(f"  b/a percentiles 10/25/50/75/90: {q(st['b_a'])}")
         print(f"  c/a percentiles 10/25/50/75/90: {q(st['c_a'])}")
-    if lcdb.exists():
+    if lcdb:
         lc = observed.lightcurve_constraints(lcdb, args.min_diameter)
         bounds = np.array([r["b_a_max"] for r in lc])
         print(f"lightcurves (LCDB): {len(lc)} main-belt asteroids with D > {args.min_diameter:g} km; "
@@ -450,17 +474,17 @@ def cmd_plot(args) -> int:
         except ValueError as exc:
             return _fail_input(str(exc))
     else:
-        shapes = Path(args.shapes)
-        lcdb = Path(args.lcdb)
+        shapes = _shapes_table(args.shapes)
         if not shapes.exists():
             return _fail_input(f"no observed-shape table {shapes} (pyexp observed build)")
         import csv
 
         with shapes.open(newline="") as handle:
             table = list(csv.DictReader(handle))
-        sizes = observed.lcdb_diameters(lcdb) if lcdb.exists() else None
+        lcdb = _lcdb_or_note(args.lcdb)
+        sizes = observed.lcdb_diameters(lcdb) if lcdb else None
         stats = observed.shape_statistics(table, fallback_diameters=sizes)
-        lc = observed.lightcurve_constraints(lcdb) if lcdb.exists() else []
+        lc = observed.lightcurve_constraints(lcdb) if lcdb else []
         plots.comparison_figure(rows, stats, lc, out, pdf=args.pdf)
     print(f"figure written to {out.resolve()}")
     return 0
@@ -559,7 +583,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--where", help="SQL condition on the runs table, e.g. \"n_particles = 4000\"")
     p.add_argument("--out", help="output PNG (default WORKSPACE/KIND.png)")
     p.add_argument("--pdf", action="store_true", help="also write a PDF")
-    p.add_argument("--shapes", default="catalog/observed_shapes.csv", help="observed-shape table")
+    p.add_argument("--shapes", help="observed-shape table (default catalog/observed_shapes.csv "
+                                    "if run from the project folder, else the copy installed "
+                                    "with pyexp)")
     p.add_argument("--lcdb", default="../shared/data/asteroid-shapes/lcdb/lcdb_fd_basic_2020Mar25.csv",
                    help="LCDB F-D basic table (CSV)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
@@ -568,7 +594,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("observed", help="measure observed asteroid shape models (DAMIT text format)")
     p.add_argument("action", choices=["build", "stats"],
                    help="build: write the derived table; stats: statistics of it and of the LCDB")
-    p.add_argument("--shapes", default="catalog/observed_shapes.csv", help="table (stats)")
+    p.add_argument("--shapes", help="table (stats; default as for plot compare)")
     p.add_argument("--lcdb", default="../shared/data/asteroid-shapes/lcdb/lcdb_fd_basic_2020Mar25.csv",
                    help="LCDB F-D basic table as CSV (stats)")
     p.add_argument("--min-diameter", dest="min_diameter", type=float, default=80.0,

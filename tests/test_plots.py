@@ -176,3 +176,24 @@ def test_conservation_report_measures_the_drifts_it_is_given(tmp_path):
     assert r["angular_momentum_change"] == pytest.approx(1e-3)
     assert r["energy_change"] == pytest.approx(-0.02)
     assert report(tmp_path / "missing") is None
+
+
+def test_compare_and_stats_use_the_installed_shape_table_from_any_folder(tmp_path, monkeypatch, capsys):
+    # Outside the project folder there is no catalog/observed_shapes.csv: the copy installed
+    # with the package must be found, and be the project's table byte for byte.
+    project_table = Path(__file__).resolve().parents[1] / "catalog" / "observed_shapes.csv"
+    ws = tmp_path / "ws"
+    small_catalogue(ws)
+    monkeypatch.chdir(tmp_path)
+    installed = cli._shapes_table(None)
+    assert installed.resolve() != project_table.resolve()
+    assert installed.read_bytes() == project_table.read_bytes()
+    missing_lcdb = str(tmp_path / "none.csv")
+    assert cli.main(["plot", "compare", "--workspace", str(ws), "--lcdb", missing_lcdb,
+                     "--out", str(tmp_path / "cmp.png")]) == 0
+    _non_blank(tmp_path / "cmp.png")
+    assert "no LCDB table" in capsys.readouterr().err       # says what the figure leaves out
+    assert cli.main(["observed", "stats", "--lcdb", missing_lcdb]) == 0
+    assert "asteroids with D > 80 km" in capsys.readouterr().out
+    assert cli.main(["observed", "stats", "--shapes", str(tmp_path / "absent.csv")]) == 2
+    assert "no observed-shape table" in capsys.readouterr().err
