@@ -251,9 +251,18 @@ def resolution_figure(rows, out_path, pdf=False) -> Path:
         order = np.argsort(n)
         ax.plot(n[order], y[order], "-", color="0.6", zorder=0)
         ax.set_xscale("log")
+        # ticks at the resolutions run, written out: log-axis minor labels overprint each other
+        ticks = np.unique(n)
+        ax.set_xticks(ticks, [f"{t:,.0f}" for t in ticks], rotation=30 if len(ticks) > 4 else 0)
+        ax.minorticks_off()
         ax.set_xlabel("particles N")
         ax.set_ylabel(label)
         ax.set_ylim(0, 2.05 if key == "m_lr_ratio" else 1.02)
+        if key == "b_a":            # the class, where a reader looks for the shape
+            for x, yv, r in zip(n, y, done):
+                if r.get("shape_class"):
+                    ax.annotate(r["shape_class"], (x, yv), xytext=(0, 9), textcoords="offset points",
+                                ha="center", fontsize=8, rotation=90, va="bottom")
     r0 = done[0]
     fig.suptitle(f"resolution study: v_imp = {r0['v_imp']:g} m/s, theta_imp = {r0['theta_imp']:g} deg")
     return _save(fig, plt, out_path, pdf)
