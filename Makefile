@@ -11,7 +11,7 @@ export PATH := $(abspath $(VENV))/bin:$(PATH)
 STAMP := $(VENV)/.installed
 # fast local build (-march=native); wheels keep the portable default
 BUILD_ARGS ?= -Csetup-args=-Dnative=true
-SOURCES := $(wildcard fortran/*.f90) fortran/f2cmap meson.build meson.options pyproject.toml $(wildcard pyexp/*.py) pyexp/_build_info.py.in
+SOURCES := $(wildcard fortran/*.f90) fortran/f2cmap meson.build meson.options pyproject.toml $(wildcard pyexp/*.py) pyexp/_build_info.py.in catalog/observed_shapes.csv
 
 .PHONY: demo test setup system-packages verify bench clean
 

@@ -329,46 +329,67 @@ DEFAULT_SHAPES = Path("..") / "shared" / "data" / "asteroid-shapes"   # from the
 LOCAL_SHAPES_TABLE = Path("catalog") / "observed_shapes.csv"           # from the project folder
 
 
-def _shapes_table(given: str | None) -> Path:
+def _shapes_table(given: str | None):
     """The observed-shape table: the one given; else the project's catalog/observed_shapes.csv
     when run from the project folder (a table just rebuilt there wins); else the copy
-    installed with the package."""
+    installed with the package. The installed copy is returned as an importlib.resources
+    object (it has is_file, open and read_bytes like a Path), because under an editable
+    install it need not be a plain file on disk."""
     if given:
         return Path(given)
-    if LOCAL_SHAPES_TABLE.exists():
+    if LOCAL_SHAPES_TABLE.is_file():
         return LOCAL_SHAPES_TABLE
     from importlib import resources
 
-    return Path(str(resources.files("pyexp").joinpath("data", "observed_shapes.csv")))
+    return resources.files("pyexp").joinpath("data", "observed_shapes.csv")
 
 
-def _lcdb_or_note(given: str) -> Path | None:
-    """The LCDB table if it is there; else None, after saying what the output leaves out."""
+def _read_shapes_table(given: str | None):
+    """The rows of the observed-shape table, or None after saying why there are none; the
+    table used is named on stderr, since which one wins depends on the folder."""
+    import csv
+
+    table = _shapes_table(given)
+    if not table.is_file():
+        _fail_input(f"no observed-shape table {table} (pass --shapes; in the project folder "
+                    f"`pyexp observed build` writes it; otherwise reinstall pyexp)")
+        return None
+    print(f"pyexp: observed-shape table {table}", file=sys.stderr)
+    with table.open("r", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _lcdb_or_note(given: str, shape_rows) -> Path | None:
+    """The LCDB table if it is there; else None, after saying what the output leaves out:
+    the models that carry no size of their own (unscaled convex models) take it from the
+    LCDB, so without it they drop out of the D > min-diameter statistics."""
     lcdb = Path(given)
     if lcdb.exists():
         return lcdb
-    print(f"pyexp: note: no LCDB table at {lcdb} (--lcdb): diameters come from the shape "
-          f"table alone and the lightcurve constraints are left out", file=sys.stderr)
+    unsized = sorted({f"{r.get('number', '?')} {r.get('name', '?')}" for r in shape_rows
+                      if r.get("diameter_km") in ("", None)})
+    print(f"pyexp: note: no LCDB table at {lcdb} (--lcdb): the lightcurve constraints are "
+          f"left out, and so are the models without a size of their own"
+          + (f" ({', '.join(unsized)})" if unsized else ""), file=sys.stderr)
     return None
 
 
 def _observed_stats(args) -> int:
-    import csv
-
     import numpy as np
 
     from . import observed
 
-    table = _shapes_table(args.shapes)
-    if not table.exists():
-        return _fail_input(f"no observed-shape table {table} (pyexp observed build)")
-    with table.open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    lcdb = _lcdb_or_note(args.lcdb)
+    rows = _read_shapes_table(args.shapes)
+    if rows is None:
+        return 2
+    lcdb = _lcdb_or_note(args.lcdb, rows)
     sizes = observed.lcdb_diameters(lcdb) if lcdb else None
     for method in ("inertia", "caliper"):
         st = observed.shape_statistics(rows, method, args.min_diameter, sizes)
         q = lambda v: ", ".join(f"{x:.2f}" for x in np.percentile(v, [10, 25, 50, 75, 90]))  # noqa: E731
+        if not st["count"]:            # a table may hold one method only
+            print(f"{method}: no models with D > {args.min_diameter:g} km")
+            continue
         print(f"{method}: {st['count']} asteroids with D > {args.min_diameter:g} km; fraction with "
               f"c/a < 0.6: {st['fraction_c_a_below_0_6']:.2f}")
         print(f"  b/a percentiles 10/25/50/75/90: {q(st['b_a'])}")
@@ -474,14 +495,10 @@ def cmd_plot(args) -> int:
         except ValueError as exc:
             return _fail_input(str(exc))
     else:
-        shapes = _shapes_table(args.shapes)
-        if not shapes.exists():
-            return _fail_input(f"no observed-shape table {shapes} (pyexp observed build)")
-        import csv
-
-        with shapes.open(newline="") as handle:
-            table = list(csv.DictReader(handle))
-        lcdb = _lcdb_or_note(args.lcdb)
+        table = _read_shapes_table(args.shapes)
+        if table is None:
+            return 2
+        lcdb = _lcdb_or_note(args.lcdb, table)
         sizes = observed.lcdb_diameters(lcdb) if lcdb else None
         stats = observed.shape_statistics(table, fallback_diameters=sizes)
         lc = observed.lightcurve_constraints(lcdb) if lcdb else []
@@ -601,7 +618,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="smallest diameter counted, km (stats; default 80)")
     p.add_argument("--from", dest="source", help="folder of models with manifest.csv "
                    "(default ../shared/data/asteroid-shapes)")
-    p.add_argument("--out", default="catalog/observed_shapes.csv", help="output CSV")
+    p.add_argument("--out", default="catalog/observed_shapes.csv",
+                   help="output CSV (default catalog/observed_shapes.csv, from the project folder; "
+                        "the copy installed with pyexp follows it at the next `make setup`)")
     p.set_defaults(func=cmd_observed)
 
     p = sub.add_parser("analyse", help="recompute a run's outcomes from its snapshots")

@@ -257,12 +257,19 @@ def resolution_figure(rows, out_path, pdf=False) -> Path:
         ax.minorticks_off()
         ax.set_xlabel("particles N")
         ax.set_ylabel(label)
-        ax.set_ylim(0, 2.05 if key == "m_lr_ratio" else 1.02)
+        ax.set_ylim(0, 2.1 if key == "m_lr_ratio" else 1.02)
+        if key == "m_lr_ratio":     # the mass band that makes a b/a, c/a < 0.7 remnant bilobed
+            tol = remnants.BILOBED_MASS_TOLERANCE
+            ax.axhspan(2.0 - tol, 2.0 + tol, color="0.85", zorder=-1, label="bilobed band (Table 1)")
+            ax.legend(loc="lower right", fontsize=8)
+        else:                       # the axis-ratio threshold of Table 1
+            ax.axhline(remnants.AXIS_RATIO_THRESHOLD, color="0.5", ls=":", lw=1)
         if key == "b_a":            # the class, where a reader looks for the shape
             for x, yv, r in zip(n, y, done):
                 if r.get("shape_class"):
-                    ax.annotate(r["shape_class"], (x, yv), xytext=(0, 9), textcoords="offset points",
-                                ha="center", fontsize=8, rotation=90, va="bottom")
+                    ax.annotate(r["shape_class"], (x, yv if np.isfinite(yv) else 0.0), xytext=(0, 9),
+                                textcoords="offset points", ha="center", fontsize=8, rotation=90,
+                                va="bottom")
     r0 = done[0]
     fig.suptitle(f"resolution study: v_imp = {r0['v_imp']:g} m/s, theta_imp = {r0['theta_imp']:g} deg")
     return _save(fig, plt, out_path, pdf)

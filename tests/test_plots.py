@@ -181,19 +181,39 @@ def test_conservation_report_measures_the_drifts_it_is_given(tmp_path):
 def test_compare_and_stats_use_the_installed_shape_table_from_any_folder(tmp_path, monkeypatch, capsys):
     # Outside the project folder there is no catalog/observed_shapes.csv: the copy installed
     # with the package must be found, and be the project's table byte for byte.
+    import csv
+
     project_table = Path(__file__).resolve().parents[1] / "catalog" / "observed_shapes.csv"
     ws = tmp_path / "ws"
     small_catalogue(ws)
     monkeypatch.chdir(tmp_path)
     installed = cli._shapes_table(None)
-    assert installed.resolve() != project_table.resolve()
+    assert Path(str(installed)).resolve() != project_table.resolve()
     assert installed.read_bytes() == project_table.read_bytes()
+    with project_table.open(newline="") as handle:
+        unsized = sorted({r["name"] for r in csv.DictReader(handle) if not r["diameter_km"]})
+    assert unsized                          # the table has unscaled models; the note must name them
     missing_lcdb = str(tmp_path / "none.csv")
     assert cli.main(["plot", "compare", "--workspace", str(ws), "--lcdb", missing_lcdb,
                      "--out", str(tmp_path / "cmp.png")]) == 0
     _non_blank(tmp_path / "cmp.png")
-    assert "no LCDB table" in capsys.readouterr().err       # says what the figure leaves out
+    err = capsys.readouterr().err
+    assert f"observed-shape table {installed}" in err          # which table was used
+    assert "no LCDB table" in err and all(name in err for name in unsized)
     assert cli.main(["observed", "stats", "--lcdb", missing_lcdb]) == 0
-    assert "asteroids with D > 80 km" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "no LCDB table" in captured.err and all(name in captured.err for name in unsized)
+    assert "asteroids with D > 80 km" in captured.out
+    assert "lightcurves (LCDB)" not in captured.out           # no LCDB, no lightcurve line
+    # a table in the working folder's catalog/ wins over the installed copy, and is named
+    local = tmp_path / "catalog" / "observed_shapes.csv"
+    local.parent.mkdir()
+    local.write_text("number,name,diameter_km,a_km,b_km,c_km,b_a,c_a,method\n"
+                     "1,a,100,1,0.8,0.5,0.8,0.5,inertia\n2,b,200,1,0.9,0.7,0.9,0.7,inertia\n")
+    assert cli.main(["observed", "stats", "--lcdb", missing_lcdb]) == 0
+    captured = capsys.readouterr()
+    assert "observed-shape table catalog/observed_shapes.csv" in captured.err
+    assert "inertia: 2 asteroids with D > 80 km" in captured.out
+    assert "caliper: no models with D > 80 km" in captured.out  # (it crashed on an empty method)
     assert cli.main(["observed", "stats", "--shapes", str(tmp_path / "absent.csv")]) == 2
     assert "no observed-shape table" in capsys.readouterr().err
