@@ -16,7 +16,7 @@ OUT=analysis/atlas
 # has not changed for 5 t_acc
 SCHEMES=(--set late_phase.enabled=true --set early_stop.enabled=true)
 N_GRID=${N_GRID:-2000}
-RESOLUTIONS=${RESOLUTIONS:-2000,4000,8000,32000}   # 32000: ~45 min on 2 threads (README.md)
+RESOLUTIONS=${RESOLUTIONS:-2000,4000,8000,32000,64000}   # 32000: ~45 min, 64000: ~2 h on 2 threads
 
 # the study's grid: v_imp 50..400 m/s step 25, theta_imp 5..45 deg step 5 (135 runs)
 "$PYEXP" sweep --workspace runs/atlas \
