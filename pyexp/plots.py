@@ -259,8 +259,8 @@ def resolution_figure(rows, out_path, pdf=False) -> Path:
         ax.set_ylabel(label)
         ax.set_ylim(0, 2.1 if key == "m_lr_ratio" else 1.02)
         if key == "m_lr_ratio":     # the mass band that makes a b/a, c/a < 0.7 remnant bilobed
-            tol = remnants.BILOBED_MASS_TOLERANCE
-            ax.axhspan(2.0 - tol, 2.0 + tol, color="0.85", zorder=-1, label="bilobed band (Table 1)")
+            centre, tol = remnants.MERGER_MASS_RATIO, remnants.BILOBED_MASS_TOLERANCE
+            ax.axhspan(centre - tol, centre + tol, color="0.85", zorder=-1, label="bilobed band (Table 1)")
             ax.legend(loc="lower right", fontsize=8)
         else:                       # the axis-ratio threshold of Table 1
             ax.axhline(remnants.AXIS_RATIO_THRESHOLD, color="0.5", ls=":", lw=1)
