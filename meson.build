@@ -1,5 +1,5 @@
 project('pyexp', ['c', 'fortran'],
-  version : '0.1.0',
+  version : '0.2.0',     # the one place the version is written (pyproject.toml reads it)
   meson_version : '>= 1.1.0',
   default_options : ['buildtype=release', 'b_ndebug=if-release', 'warning_level=1'])
 
@@ -20,9 +20,17 @@ np_dep = declare_dependency(compile_args : ['-I' + incdir_numpy, '-I' + incdir_f
 
 fc = meson.get_compiler('fortran')
 fortran_flags = ['-fno-strict-aliasing']
+if get_option('native') and get_option('portable')
+  error('-Dnative=true and -Dportable=true contradict each other: a portable build has no -march=native')
+endif
 if get_option('native')
   # fast, non-portable (wheels keep the portable default)
   fortran_flags += ['-march=native']
+endif
+if get_option('portable')
+  # the same bits on every machine of one kind: no fused multiply-adds formed by the compiler
+  # (gfortran's default for GNU dialects is -ffp-contract=fast)
+  fortran_flags += ['-ffp-contract=off']
 endif
 if get_option('vectorization_report')
   # the loops gfortran vectorised, printed during the build (docs/performance.md)
@@ -34,15 +42,47 @@ if get_option('report_array_copies')
 endif
 add_project_arguments(fc.get_supported_arguments(fortran_flags), language : 'fortran')
 
-# recorded in every snapshot (pyexp._build_info): compiler, flags and optimisation level
-build_info = configuration_data()
-build_info.set('FORTRAN_COMPILER', fc.get_id() + ' ' + fc.version())
-build_info.set('FORTRAN_FLAGS', ' '.join(fc.get_supported_arguments(fortran_flags) + ['-fopenmp']))
-build_info.set('BUILDTYPE', get_option('buildtype'))
-build_info.set('OPTIMIZATION', get_option('optimization'))
-build_info_py = configure_file(input : 'pyexp/_build_info.py.in', output : '_build_info.py',
-                               configuration : build_info)
-py.install_sources(build_info_py, subdir : 'pyexp')
+# pyexp/_build_info.py: the version, the git revision (and whether the tree had uncommitted
+# changes), compiler, flags and build options. Regenerated at every build (a commit changes the
+# revision without touching a source), rewritten only when its content changes.
+build_info_script = '''
+import hashlib, pathlib, subprocess, sys
+template, output, source_root = sys.argv[1:4]
+values = dict(arg.split("=", 1) for arg in sys.argv[4:])
+def git(*args):
+    try:
+        return subprocess.run(["git", "-C", source_root, *args], capture_output=True, text=True,
+                              check=True, timeout=30).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+revision = git("rev-parse", "HEAD")
+status = git("status", "--porcelain", "--untracked-files=no") if revision else None
+diff = git("diff", "HEAD") if status else ""
+values["GIT_REVISION"] = revision or "unknown"
+values["GIT_DIRTY"] = "None" if revision is None else str(bool(status))
+values["GIT_DIFF_SHA256"] = hashlib.sha256(diff.encode()).hexdigest()[:16] if diff else ""
+text = pathlib.Path(template).read_text()
+for key, value in values.items():
+    text = text.replace("@" + key + "@", value)
+out = pathlib.Path(output)
+if not out.exists() or out.read_text() != text:
+    out.write_text(text)
+'''
+build_info_py = custom_target('_build_info.py',
+  input : 'pyexp/_build_info.py.in',
+  output : '_build_info.py',
+  command : [py, '-c', build_info_script, '@INPUT@', '@OUTPUT@', meson.project_source_root(),
+             'VERSION=' + meson.project_version(),
+             'FORTRAN_COMPILER=' + fc.get_id() + ' ' + fc.version(),
+             'FORTRAN_FLAGS=' + ' '.join(fc.get_supported_arguments(fortran_flags) + ['-fopenmp']),
+             'BUILDTYPE=' + get_option('buildtype'),
+             'OPTIMIZATION=' + get_option('optimization'),
+             'NATIVE=' + (get_option('native') ? 'True' : 'False'),
+             'PORTABLE=' + (get_option('portable') ? 'True' : 'False')],
+  build_always_stale : true,
+  build_by_default : true,
+  install : true,
+  install_dir : py.get_install_dir() / 'pyexp')
 
 fortran_sources = files(
   'fortran/kinds.f90',
@@ -97,6 +137,7 @@ py.install_sources(
   'pyexp/plots.py',
   'pyexp/sweep.py',
   'pyexp/observed.py',
+  'pyexp/provenance.py',
   subdir : 'pyexp')
 
 # The derived observed-shape table travels with the package, so `pyexp plot compare`
