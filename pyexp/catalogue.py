@@ -16,14 +16,16 @@ from pathlib import Path
 
 import sqlite_utils
 
-__all__ = ["Catalogue", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES"]
+__all__ = ["Catalogue", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES", "row_of_record"]
 
 STATUSES = ("queued", "running", "interrupted", "done", "failed")
 
 RUN_COLUMNS = {
     "run_id": str, "status": str, "v_imp": float, "theta_imp": float, "n_particles": int,
+    "n_requested": int, "m_target": float,
     "radius": float, "material": str, "friction_angle": float, "t_end": float, "seed": int,
-    "code_version": str, "created_at": str, "finished_at": str, "wall_seconds": float,
+    "code_version": str, "code_revision": str, "code_build": str, "allow_code_change": int,
+    "created_at": str, "finished_at": str, "wall_seconds": float,
     "steps": int, "t": float, "threads": int, "host": str, "run_dir": str, "error": str,
     "max_damage_at_contact": float, "scheme": str, "stop_reason": str, "config_json": str,
 }
@@ -32,8 +34,22 @@ OUTCOME_COLUMNS = {
     "run_id": str, "t": float, "m_lr_ratio": float, "m_2nd_ratio": float, "a": float, "b": float,
     "c": float, "b_a": float, "c_a": float, "shape_class": str, "hit_and_run": int, "n_lr": int,
     "caliper_a": float, "caliper_b": float, "caliper_c": float, "caliper_b_a": float,
-    "caliper_c_a": float,
+    "caliper_c_a": float, "waist_ratio": float,
 }
+
+
+def row_of_record(record: dict) -> dict:
+    """The ``runs`` row of a run directory's ``run.json`` record: its catalogue columns, with
+    the ``code`` provenance dict summarised as ``code_build`` (compiler, flags, build type,
+    native/portable) beside ``code_revision``."""
+    row = {k: v for k, v in record.items() if k in RUN_COLUMNS}
+    code = record.get("code")
+    if isinstance(code, dict):
+        row["code_build"] = json.dumps({k: code.get(k) for k in
+                                        ("compiler", "flags", "buildtype", "native", "portable")})
+    if "allow_code_change" in row:
+        row["allow_code_change"] = int(bool(row["allow_code_change"]))
+    return row
 
 
 def _clean(row: dict) -> dict:
@@ -56,6 +72,8 @@ class Catalogue:
         if "outcomes" not in self.db.table_names():
             self.db["outcomes"].create(OUTCOME_COLUMNS, pk=("run_id", "t"))
             self.db["outcomes"].create_index(["run_id"])
+        else:
+            self.db["outcomes"].add_missing_columns([dict(OUTCOME_COLUMNS)])
 
     def close(self):
         self.db.close()
@@ -100,11 +118,12 @@ class Catalogue:
         simulated time reached, s; ``stop_reason``: why it stopped, e.g. the early stop, before
         ``t_end``), and its outcome at the latest measured time."""
         return self.query(
-            "SELECT r.run_id, r.status, r.v_imp, r.theta_imp, r.n_particles, r.radius, r.material,"
+            "SELECT r.run_id, r.status, r.v_imp, r.theta_imp, r.n_particles, r.n_requested,"
+            " r.m_target, r.radius, r.material,"
             " r.friction_angle, r.t_end, r.t, r.scheme, r.stop_reason, r.seed, r.steps,"
-            " r.wall_seconds, r.threads, r.code_version,"
+            " r.wall_seconds, r.threads, r.code_version, r.code_revision,"
             " r.max_damage_at_contact, o.t AS outcome_t, o.m_lr_ratio, o.m_2nd_ratio, o.a, o.b,"
-            " o.c, o.b_a, o.c_a, o.shape_class, o.hit_and_run, o.n_lr FROM runs r"
+            " o.c, o.b_a, o.c_a, o.shape_class, o.hit_and_run, o.n_lr, o.waist_ratio FROM runs r"
             " LEFT JOIN outcomes o ON o.run_id = r.run_id"
             " AND o.t = (SELECT MAX(t) FROM outcomes WHERE run_id = r.run_id)"
             " ORDER BY r.v_imp, r.theta_imp, r.n_particles, r.seed")
@@ -141,6 +160,6 @@ class Catalogue:
             self.db.execute("DELETE FROM outcomes")
             self.db.execute("DELETE FROM runs")
         for record, outcomes in records:
-            self.upsert_run({k: v for k, v in record.items() if k in RUN_COLUMNS})
+            self.upsert_run(row_of_record(record))
             self.set_outcomes(record["run_id"], outcomes)
         return len(records)

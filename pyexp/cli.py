@@ -65,6 +65,26 @@ DEMO_N_TOTAL = 3000
 DEMO_T_END = 2.0e4
 
 
+def _pyexp_command() -> str:
+    """How the user's shell reaches this pyexp, for the hints printed: ``pyexp`` where it is
+    installed outside a virtual environment or that environment is activated; else the path of
+    the environment's script (relative to the working folder when inside it: ``.venv/bin/pyexp``
+    after `make demo`, which runs it without activating anything)."""
+    import shutil
+
+    script = Path(sys.executable).parent / "pyexp"
+    in_venv = sys.prefix != sys.base_prefix
+    active = os.environ.get("VIRTUAL_ENV")
+    if not script.is_file():
+        return "pyexp" if shutil.which("pyexp") else f"{sys.executable} -m pyexp"
+    if not in_venv or (active and Path(active).resolve() == Path(sys.prefix).resolve()):
+        return "pyexp"
+    try:
+        return str(script.absolute().relative_to(Path.cwd()))
+    except ValueError:
+        return str(script.absolute())
+
+
 def cmd_demo(args) -> int:
     from . import config as cfg
     from . import ic, plots, simulation
@@ -96,15 +116,39 @@ def cmd_demo(args) -> int:
                                f"N = {imp.n_total}")
     snaps = result.run_dir / "snapshots"
     print(f"  picture of the largest remnant: {png.resolve()}")
-    print(f"  snapshots (HDF5, GADGET/SWIFT layout; ParaView: open the .xdmf files): {snaps.resolve()}")
+    print(f"  snapshots (HDF5, SWIFT format: swiftsimio, yt, pynbody; ParaView: open the .xdmf files): {snaps.resolve()}")
     print(f"  conserved quantities per chunk: {(result.run_dir / 'conserved.csv').resolve()}")
-    print("  look further: pyexp catalog list; pyexp catalog show " + result.run_id[:8]
-          + "; h5py.File('" + str(last) + "')")
+    pyexp = _pyexp_command()
+    ws = f" --workspace {args.workspace}" if args.workspace else ""
+    print(f"  look further: {pyexp} catalog list{ws}; {pyexp} catalog show {result.run_id[:8]}{ws}; "
+          f"h5py.File('{last}')")
+    activate = Path(pyexp).parent / "activate"
+    if pyexp != "pyexp" and activate.is_file():
+        print(f"  (or `source {activate}` first: then `pyexp` is that command)")
     return 0
 
 
 def cmd_verify(args) -> int:
     return _verify(args, slow=True, label="verify")
+
+
+class _VerifyHelp(argparse.Action):
+    """-h/--help of ``pyexp verify``: the usual help, then every problem of
+    ``verification.PROBLEMS`` by name (the module imported only when the help is asked for)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from . import verification
+
+        width = max(map(len, verification.PROBLEMS))
+        parser.epilog = "problems (* the slow ones; `pyexp verify` runs them all):\n" + "\n".join(
+            f"  {name:<{width}} {'*' if problem[4] else ' '} {problem[3]}"
+            for name, problem in verification.PROBLEMS.items())
+        parser.print_help()
+        parser.exit()
 
 
 def cmd_bench(args) -> int:
@@ -195,7 +239,10 @@ def cmd_run(args) -> int:
     except cfg.ConfigError as exc:
         return _fail_input(str(exc))
     try:
-        result = simulation.run(conf, workspace, threads=args.threads, progress=not args.quiet)
+        result = simulation.run(conf, workspace, threads=args.threads, progress=not args.quiet,
+                                allow_code_change=args.allow_code_change)
+    except cfg.ConfigError as exc:                  # CodeChanged: refused before any compute
+        return _fail_input(str(exc))
     except simulation.RunBusy as exc:
         print(f"pyexp: {exc}", file=sys.stderr)
         return 1
@@ -214,7 +261,8 @@ def _print_result(result, workspace):
         print(f"  outcome at t = {o['t']:.6g} s: M_lr/M_target = {o['m_lr_ratio']:.3f}, "
               f"b/a = {o['b_a']:.3f}, c/a = {o['c_a']:.3f}, class {o['shape_class']}")
     print(f"  run directory: {result.run_dir.resolve()}")
-    print(f"  catalogue: {(workspace / 'catalog.sqlite').resolve()}  (pyexp catalog show {result.run_id})")
+    print(f"  catalogue: {(workspace / 'catalog.sqlite').resolve()}  ({_pyexp_command()} catalog show "
+          f"{result.run_id})")
 
 
 def _catalogue(args):
@@ -254,7 +302,15 @@ def cmd_catalog(args) -> int:
         return _fail_input(str(exc))
     try:
         if args.action == "list":
-            print(_table(cat.final_table(), _LIST_COLUMNS))
+            rows = cat.final_table()
+            if args.stale:
+                from . import provenance
+
+                here = provenance.code_revision()
+                rows = [r for r in rows if r.get("code_revision") != here]
+                print(f"{len(rows)} runs made by another code revision than the installed "
+                      f"{here} (pyexp sweep ... --recompute-stale computes them again)")
+            print(_table(rows, _LIST_COLUMNS + (("code_revision",) if args.stale else ())))
         elif args.action == "show":
             if not args.arg:
                 return _fail_input("catalog show needs a run id")
@@ -315,11 +371,14 @@ def cmd_sweep(args) -> int:
         workspace = _workspace(args)
         report = sweep.sweep(configs, workspace, engine=args.engine, workers=args.workers,
                              threads_per_run=args.threads_per_run, scheduler=args.scheduler,
-                             progress=not args.quiet)
+                             progress=not args.quiet, recompute_stale=args.recompute_stale,
+                             allow_code_change=args.allow_code_change)
     except cfg.ConfigError as exc:
         return _fail_input(str(exc))
     print(f"sweep: {report.total} runs, {report.skipped} already done, {report.computed} computed, "
           f"{len(report.failed)} failed; catalogue {(workspace / 'catalog.sqlite').resolve()}")
+    for rid, where in report.superseded or []:
+        print(f"  {rid}: made by another code revision; recomputed, the old run kept in {where}")
     for rid, error in report.failed:
         print(f"  {rid}: {error}")
     return 1 if report.failed else 0
@@ -532,9 +591,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("verify", help="physics verification problems with a report")
+    p = sub.add_parser("verify", help="physics verification problems with a report",
+                       description="Runs the physics verification problems, every one or those "
+                                   "named with --only,\nand writes a report with figures.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter, add_help=False)
+    p.add_argument("-h", "--help", action=_VerifyHelp,
+                   help="show this help and the names of the problems, then exit")
     p.add_argument("--only", action="append", metavar="PROBLEM",
-                   help="run only this problem (repeatable), e.g. --only late_phase")
+                   help="run only this problem (repeatable), e.g. --only late_phase; the names "
+                        "are listed below")
     p.add_argument("--workspace", help="output folder (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--threads", type=int, help="OpenMP threads (default: OMP_NUM_THREADS)")
     p.set_defaults(func=cmd_verify)
@@ -558,6 +623,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--threads", type=int, help="OpenMP threads (default: OMP_NUM_THREADS)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--allow-code-change", dest="allow_code_change", action="store_true",
+                   help="resume a checkpoint written by another code revision (recorded in run.json)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("sweep", help="a grid of collisions (local process pool or Dask)")
@@ -577,12 +644,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (engine dask)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--recompute-stale", dest="recompute_stale", action="store_true",
+                   help="compute again the runs made by another code revision (their old "
+                        "directories are moved to WORKSPACE/superseded/, not deleted)")
+    p.add_argument("--allow-code-change", dest="allow_code_change", action="store_true",
+                   help="resume checkpoints written by another code revision")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("catalog", help="the catalogue of runs")
     p.add_argument("action", choices=["list", "show", "query", "export", "rebuild"])
     p.add_argument("arg", nargs="?", help="run id (show), SQL (query) or file (export)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
+    p.add_argument("--stale", action="store_true",
+                   help="list: only the runs made by another code revision than the installed one")
     p.set_defaults(func=cmd_catalog)
 
     p = sub.add_parser("plot", help="figures from the catalogue")

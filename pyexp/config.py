@@ -303,12 +303,20 @@ def resolved(config: RunConfig) -> dict:
     return {**tables, "run_id": run_id(config), "code_version": __version__}
 
 
+#: Revision of what a configuration's set-up means, part of every run id: bump it when the same
+#: configuration starts from other initial conditions, so that results made before are never
+#: taken for the new ones (their run directories stay, under their old ids).
+#: 2 (issue 18): both bodies of exactly n_total // 2 particles and exactly the nominal mass
+#: 4/3 pi R^3 rho0; before, the number of particles kept varied with the seed (1014 and 996).
+SETUP_REVISION = 2
+
+
 def run_id(config: RunConfig) -> str:
-    """Hash of the resolved physical configuration (16 hex digits)."""
+    """Hash of the resolved physical configuration and ``SETUP_REVISION`` (16 hex digits)."""
     tables = resolved_tables(config)
     physical = {"impact": tables["impact"], "numerics": tables["numerics"],
                 "relaxation": tables["relaxation"], "settling": tables["settling"],
-                "t_end": config.output.t_end}
+                "t_end": config.output.t_end, "setup_revision": SETUP_REVISION}
     # opt-in schemes change what is computed; disabled, they leave the ids of earlier runs alone
     for name in ("early_stop", "late_phase"):
         if tables[name]["enabled"]:

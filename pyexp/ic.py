@@ -32,7 +32,7 @@ from .materials import Material, basalt
 from .sph import Numerics, configure, kernels
 from .state import ParticleState
 
-__all__ = ["Relaxation", "space_filling_order", "Settling", "settle", "settled_sphere", "relaxed_sphere", "impact", "impact_summary", "ImpactGeometry", "impact_geometry",
+__all__ = ["Relaxation", "space_filling_order", "Settling", "settle", "settled_sphere", "relaxed_sphere", "impact", "impact_summary", "nominal_mass", "ImpactGeometry", "impact_geometry",
            "two_body_derived", "cache_dir", "CONTACT_DISTANCE_RADII", "START_DISTANCE_RADII"]
 
 #: centre distance at contact and at the start, in units of the body radius (Sect. 3.1)
@@ -41,7 +41,8 @@ START_DISTANCE_RADII = 4.0
 
 #: part of the cache key besides the package version: bump it whenever the relaxation's result
 #: for the same inputs changes (fortran/relaxation.f90 or relax_periodic_cube)
-RELAXATION_ALGORITHM = 2          # 2: particles stored in Morton order (space_filling_order)
+RELAXATION_ALGORITHM = 3          # 2: particles stored in Morton order (space_filling_order)
+                                  # 3: exactly n particles kept, each of mass M_nominal / n
 
 
 @dataclass(frozen=True)
@@ -217,19 +218,23 @@ def relax_periodic_cube(n_cube: int, box: float, h: float, seed: int,
 def relaxed_sphere(n: int, radius: float, material: Material | None = None, seed: int = 0,
                    numerics: Numerics | None = None, relaxation: Relaxation = Relaxation(),
                    progress: bool = True, use_cache: bool = True, body: int = 0) -> ParticleState:
-    """A uniform, isotropic sphere of about ``n`` particles and radius ``radius`` (m), at rest,
-    cold and at the reference density rho0 (Sect. 3.1 of the paper).
+    """A uniform, isotropic sphere of exactly ``n`` particles and exactly the nominal mass
+    4/3 pi R^3 rho0 (``radius`` R in m), at rest, cold and at the reference density rho0
+    (Sect. 3.1 of the paper).
 
     ``n`` random particles per sphere volume are put in a periodic cube of side
     2 R + ``relaxation.box_margin`` spacings (spacing = (4/3 pi R^3 / n)^(1/3)), relaxed until
-    std(rho) / mean(rho) < ``relaxation.tolerance``, and those within R of the cube's centre are
-    kept. The number kept differs from n by the count fluctuation of the cut (a few per mille; it
-    is ``state.n``). Particle masses are rho0 box^3 / n_cube, so the relaxed density is rho0 and
-    the total mass is rho0 4/3 pi R^3 up to the discreteness of the cut surface. The smoothing
-    length is ``numerics.h_factor`` x spacing (DESIGN.md). The cut sphere's SPH density is
-    deficient within ~2 h of its free surface, as for any SPH body; its interior keeps the cube's
-    uniformity. ``state.info["relaxation"]`` records the steps, the final std and whether the
-    result came from the cache.
+    std(rho) / mean(rho) < ``relaxation.tolerance`` (the paper's 0.1 % criterion), and the ``n``
+    particles nearest the cube's centre are kept: the sphere they fill has radius R up to the
+    count fluctuation of the cut (a few per mille of a spacing at the surface; recorded as
+    ``info["relaxation"]["cut_radius_m"]``, the distance of the outermost particle kept). Each
+    particle has mass 4/3 pi R^3 rho0 / n, so the body's mass is the nominal M_target of the
+    study exactly (to round-off), every body of the same n, R and material has the same mass,
+    and the cube's mass density is rho0 within 1 / (2 n_cube) (the rounding of the cube's
+    particle count). The smoothing length is ``numerics.h_factor`` x spacing (DESIGN.md). The
+    cut sphere's SPH density is deficient within ~2 h of its free surface, as for any SPH body;
+    its interior keeps the cube's uniformity. ``state.info["relaxation"]`` records the steps,
+    the final std and whether the result came from the cache.
     """
     material = material or basalt()
     numerics = numerics or Numerics()
@@ -258,9 +263,12 @@ def relaxed_sphere(n: int, radius: float, material: Material | None = None, seed
         start = time.perf_counter()
         xc, _, steps, rel_std = relax_periodic_cube(n_cube, box, h, seed, relaxation, progress)
         x = xc - 0.5 * box
-        x = x[np.einsum("ij,ij->i", x, x) < radius**2]
+        r2 = np.einsum("ij,ij->i", x, x)
+        nearest = np.argsort(r2, kind="stable")[:n]        # exactly n: equal bodies (issue 18)
+        x = x[nearest]
         x = np.ascontiguousarray(x[space_filling_order(x)])
         info = {"steps": steps, "rel_std": rel_std, "n_cube": n_cube, "box_m": box,
+                "cut_radius_m": float(np.sqrt(r2[nearest[-1]])),
                 "wall_seconds": time.perf_counter() - start, "cache_key": key, "inputs": payload,
                 "from_cache": False}
         if use_cache:
@@ -271,7 +279,7 @@ def relaxed_sphere(n: int, radius: float, material: Material | None = None, seed
             np.savez(tmp, x=x, info=json.dumps(stored))
             os.replace(tmp, path)               # atomic: concurrent sweeps never see half a file
     count = x.shape[0]
-    mass = material.rho0 * box**3 / n_cube
+    mass = nominal_mass(radius, material) / n
     return ParticleState(x=x, v=np.zeros((count, 3)), m=np.full(count, mass),
                          rho=np.full(count, material.rho0), u=np.zeros(count), h=h,
                          materials=(material,), body=np.full(count, body), numerics=numerics,
@@ -374,11 +382,16 @@ def settled_sphere(n: int, radius: float, material: Material | None = None, seed
     return sphere
 
 
+def nominal_mass(radius: float, material: Material) -> float:
+    """M_target = 4/3 pi R^3 rho0 (kg), the mass of one body of the study (Sect. 3.1)."""
+    return 4.0 / 3.0 * math.pi * radius**3 * material.rho0
+
+
 def two_body_derived(radius: float, material: Material | None = None) -> dict:
     """Derived quantities of two equal bodies (Sect. 3.2): M_target = 4/3 pi R^3 rho0 (kg), the
     two-body escape velocity v_esc = sqrt(2 G (2 M) / (2 R)) (m/s) and t_acc = 2 R / v_esc (s)."""
     material = material or basalt()
-    mass = 4.0 / 3.0 * math.pi * radius**3 * material.rho0
+    mass = nominal_mass(radius, material)
     v_esc = math.sqrt(2.0 * G_NEWTON * 2.0 * mass / (2.0 * radius))
     return {"radius_m": radius, "m_target_kg": mass, "v_esc_m_s": v_esc,
             "t_acc_s": 2.0 * radius / v_esc}
@@ -479,7 +492,8 @@ def impact(v_imp: float, theta_deg: float, n_total: int, radius: float = 50e3,
            material: Material | None = None, seed: int = 0, numerics: Numerics | None = None,
            relaxation: Relaxation = Relaxation(), progress: bool = True,
            use_cache: bool = True, settling: Settling = Settling()) -> ParticleState:
-    """Two equal relaxed spheres (bodies 0 and 1, ``n_total // 2`` target particles each) on the
+    """Two equal relaxed spheres (bodies 0 and 1, ``n_total // 2`` particles and the nominal mass
+    4/3 pi R^3 rho0 each, so an odd ``n_total`` gives ``n_total - 1`` particles) on the
     two-body orbit of ``impact_geometry``: centres 4 R apart, reaching contact (2 R) with
     relative speed ``v_imp`` (m/s) at ``theta_deg`` (Fig. 1 of the paper), in the
     centre-of-mass frame (total momentum zero), at rest internally and undamaged, each body
@@ -489,7 +503,7 @@ def impact(v_imp: float, theta_deg: float, n_total: int, radius: float = 50e3,
     The second body is an independent relaxation (seed 2 seed + 1; the first uses 2 seed), not a
     rotated copy, so the two bodies' particle noise is uncorrelated. Each body gets its own
     Weibull flaws for its own volume (Benz & Asphaug 1995), from a seed derived from (seed, body).
-    The orbit uses the bodies' actual masses. ``state.info["impact"]`` holds the derived
+    The orbit uses the bodies' actual masses (equal to the nominal mass to round-off). ``state.info["impact"]`` holds the derived
     quantities (M_target, v_esc, t_acc, v_imp / v_esc, whether the orbit is bound and the time
     to contact); ``impact_summary(state)`` prints them."""
     material = material or basalt()
@@ -518,7 +532,8 @@ def impact(v_imp: float, theta_deg: float, n_total: int, radius: float = 50e3,
                          for k, b in enumerate(bodies)])
     derived = two_body_derived(radius, material)
     info = {"impact": {"v_imp_m_s": float(v_imp), "theta_imp_deg": float(theta_deg),
-                       "n_total": int(n_total), "n_bodies": [b.n for b in bodies],
+                       "n_total": int(n_total), "n_requested": int(n_total),
+                       "n_particles": int(sum(b.n for b in bodies)), "n_bodies": [b.n for b in bodies],
                        "radius_m": float(radius), "seed": int(seed),
                        "m_target_kg": derived["m_target_kg"], "body_masses_kg": masses,
                        "v_esc_m_s": derived["v_esc_m_s"], "t_acc_s": derived["t_acc_s"],

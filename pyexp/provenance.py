@@ -10,7 +10,10 @@ first half came from other physics could not be told apart from one that did not
 
 from __future__ import annotations
 
-__all__ = ["CHECKPOINT_FORMAT", "code_info", "code_revision", "revision_label", "same_code"]
+import json
+
+__all__ = ["CHECKPOINT_FORMAT", "checkpoint_attributes", "checkpoint_provenance", "code_info",
+           "code_revision", "revision_label", "same_code"]
 
 #: Version of the checkpoint file layout (``/Checkpoint`` in pyexp.snapshots). Bump it whenever
 #: a checkpoint written before could not be read back bit for bit by the new code.
@@ -55,13 +58,29 @@ def code_revision() -> str:
 
 def same_code(recorded: dict | None, current: dict | None = None) -> bool:
     """Whether a result's recorded ``code_info()`` names the same code as ``current`` (default:
-    this installation): same version, revision, dirty flag and digest of the uncommitted
-    changes, and a known revision. Compiler flags are not compared: they are recorded, and a
-    portable and a native build of one revision are the same code."""
+    this installation): the same ``revision_label`` (version, revision, and for a build with
+    uncommitted changes the digest of those changes) and a known revision. Compiler flags are
+    not compared: they are recorded, and a portable and a native build of one revision are the
+    same code (their last bits may differ; the README says which build resumes bit for bit)."""
     current = current or code_info()
-    if not recorded:
+    if not recorded or recorded.get("git_revision") in (None, "unknown"):
         return False
-    keys = ("version", "git_revision", "git_dirty", "git_diff_sha256")
-    if any(recorded.get(k, "") != current.get(k, "") for k in keys):
-        return False
-    return recorded.get("git_revision") not in (None, "unknown")
+    return revision_label(recorded) == revision_label(current)
+
+
+def checkpoint_provenance(path) -> tuple:
+    """(format version, ``code_info()`` of the writer or None) of a checkpoint file. A
+    checkpoint from before provenance (no ``format`` attribute on ``/Checkpoint``) is format 1
+    with an unknown writer."""
+    import h5py  # noqa: PLC0415
+
+    with h5py.File(path, "r") as f:
+        attrs = f["Checkpoint"].attrs if "Checkpoint" in f else {}
+        fmt = int(attrs["format"]) if "format" in attrs else 1
+        code = json.loads(attrs["code_json"]) if "code_json" in attrs else None
+    return fmt, code
+
+
+def checkpoint_attributes() -> dict:
+    """What ``checkpoint_provenance`` reads, for the writer of ``/Checkpoint``."""
+    return {"format": CHECKPOINT_FORMAT, "code_json": json.dumps(code_info())}

@@ -16,6 +16,10 @@ What this module measures, following Sugiura, Kobayashi & Inutsuka 2018 (A&A 620
 - Hit-and-run averaging (Sect. 4.4): if M_lr / M_2nd < ``HIT_AND_RUN_MASS_RATIO`` (2.0), the
   recorded b/a and c/a are the averages over the largest and the second-largest bodies. No
   axes are measured when M_lr < ``MIN_MASS_FOR_AXES`` (0.15) M_target.
+- The waist of the largest remnant (the project's measure, not the study's): the depth of the
+  deepest dip of its mass profile along its longest inertia axis, ``waist_ratio`` (1: no waist,
+  one lobe; near 0: two lobes joined by a thin neck). Table 1 tells a bilobed remnant by its
+  mass (M_lr = 2.0 M_target) and axes alone; the waist says whether it really has two lobes.
 - Shape classes (Table 1), with the override that every outcome with
   M_lr / M_target < 0.4 is super-catastrophic whatever its axes.
 
@@ -46,6 +50,8 @@ __all__ = [
     "Outcome",
     "axes",
     "caliper_axes",
+    "waist_ratio",
+    "WAIST_PROFILE_BANDWIDTH",
     "classify",
     "friends_of_friends",
     "outcome",
@@ -263,6 +269,60 @@ def axes(x, m):
     c2 = 10.0 * (-i1 + i2 + i3) / total
     a, b, c = (math.sqrt(max(v, 0.0)) for v in (a2, b2, c2))
     return a, b, c
+
+
+#: Bandwidth of the mass profile along the long axis in units of the smoothing length h: each
+#: particle is spread as a Gaussian of this standard deviation, the width over which SPH itself
+#: smooths a particle, so that particle noise does not read as lobes.
+WAIST_PROFILE_BANDWIDTH = 1.0
+
+
+def waist_ratio(x, m, h, bandwidth=WAIST_PROFILE_BANDWIDTH):
+    """Depth of a body's waist along its longest inertia axis (dimensionless, in (0, 1]).
+
+    The mass per unit length along the eigenvector of the smallest principal moment of inertia
+    (the long axis a of ``axes``), lambda(s) = sum_k m_k G(s - s_k; bandwidth h) with G a unit
+    Gaussian, is sampled every h/4. With two or more local maxima, the ratio is the minimum of
+    lambda between the two highest maxima over the lower of the two: near 0 for two lobes
+    joined by a thin neck, 1 - (particle noise) for a body with one lobe. With one maximum
+    (an ellipsoid, a sphere) it is exactly 1.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, 3)
+        Positions in metres.
+    m : array_like, shape (N,), or scalar
+        Masses in kg.
+    h : float
+        Smoothing length in metres (the profile's resolution).
+    bandwidth : float
+        The profile's Gaussian width in units of h, default WAIST_PROFILE_BANDWIDTH.
+    """
+    pos = _positions(x)
+    if len(pos) == 0:
+        raise ValueError("waist_ratio needs at least one particle; got x with shape (0, 3)")
+    masses = _masses(m, len(pos))
+    total = float(masses.sum())
+    if not total > 0:
+        raise ValueError(f"waist_ratio needs a positive total mass; got sum(m) = {total!r} kg")
+    width = _positive_number(bandwidth, "bandwidth") * _positive_number(h, "h")
+    d = pos - masses @ pos / total
+    second_moment = (d * masses[:, None]).T @ d
+    inertia = np.trace(second_moment) * np.eye(3) - second_moment
+    _, vectors = np.linalg.eigh(inertia)
+    s = d @ vectors[:, 0]                       # smallest moment: the long axis
+    grid = np.arange(s.min() - 3 * width, s.max() + 3 * width + 0.125 * width, 0.25 * width)
+    profile = np.zeros(len(grid))
+    for start in range(0, len(s), 4096):        # blocks bound the (grid x particles) memory
+        block = slice(start, start + 4096)
+        profile += np.exp(-0.5 * ((grid[:, None] - s[None, block]) / width) ** 2) @ masses[block]
+    inner = profile[1:-1]
+    peaks = np.flatnonzero((inner > profile[:-2]) & (inner >= profile[2:])) + 1
+    if len(peaks) < 2:
+        return 1.0
+    first, second = sorted(peaks[np.argsort(profile[peaks])[-2:]])
+    neck = float(profile[first:second + 1].min())
+    return neck / float(min(profile[first], profile[second]))
 
 
 def _hull_vertex_indices(points):
@@ -525,6 +585,9 @@ class Outcome:
         Caliper ratios, averaged over the two bodies for hit-and-run like b_a and c_a.
     hit_and_run : bool
         True exactly when M_lr / M_2nd < HIT_AND_RUN_MASS_RATIO.
+    waist_ratio : float
+        `waist_ratio` of the largest remnant (1: one lobe; small: two lobes), NaN where the
+        axes are not measured.
     shape_class : str
         `classify(m_lr_ratio, b_a, c_a)`, one of SHAPE_CLASSES.
     """
@@ -544,6 +607,7 @@ class Outcome:
     caliper_c_a: float
     hit_and_run: bool
     shape_class: str
+    waist_ratio: float = math.nan
 
     def as_dict(self):
         """Fields as plain Python values, keyed by the `outcomes` columns plus caliper fields."""
@@ -563,6 +627,7 @@ class Outcome:
             "caliper_c": float(self.caliper_c),
             "caliper_b_a": float(self.caliper_b_a),
             "caliper_c_a": float(self.caliper_c_a),
+            "waist_ratio": float(self.waist_ratio),
         }
 
 
@@ -659,10 +724,11 @@ def outcome(x, m=None, m_target=None, h=None, *, linking_factor=LINKING_FACTOR,
     nan3 = (math.nan, math.nan, math.nan)
     if m_lr_ratio < MIN_MASS_FOR_AXES:
         inertia_lr, caliper_lr = nan3, nan3
-        b_a = c_a = caliper_b_a = caliper_c_a = math.nan
+        b_a = c_a = caliper_b_a = caliper_c_a = waist = math.nan
     else:
         inertia_lr = axes(pos[in_lr], masses[in_lr])
         caliper_lr = caliper_axes(pos[in_lr])
+        waist = waist_ratio(pos[in_lr], masses[in_lr], smoothing)
         b_a, c_a = _ratios(inertia_lr)
         caliper_b_a, caliper_c_a = _ratios(caliper_lr)
         if hit_and_run:
@@ -689,4 +755,5 @@ def outcome(x, m=None, m_target=None, h=None, *, linking_factor=LINKING_FACTOR,
         caliper_c_a=float(caliper_c_a),
         hit_and_run=hit_and_run,
         shape_class=classify(m_lr_ratio, b_a, c_a, merger_tolerance),
+        waist_ratio=float(waist),
     )

@@ -4,11 +4,13 @@ conserved-quantity log, checkpoints, outcomes, the catalogue row.
 Run directory ``WORKSPACE/RUN_ID/`` (the source of truth; the catalogue indexes it):
 
     config.toml, config.json   the fully resolved configuration (json: with run id and version)
-    run.json                   status record: status, times, steps, wall time, error
+    run.json                   status record: status, times, steps, wall time, error, the code
+                               (``code``, ``code_revision``), requested and actual particles
     conserved.csv              t, steps, dt, mass, momentum, angular momentum, kinetic, internal,
                                elastic and potential energy, max damage, per chunk (SI)
-    snapshots/snap_KKKK.hdf5   snapshots (GADGET/SWIFT layout, pyexp.snapshots) with an XDMF
-               snap_KKKK.xdmf  side file so ParaView opens them
+    snapshots/snap_KKKK.hdf5   snapshots (SWIFT format, pyexp.snapshots: swiftsimio, yt and
+                               pynbody open them) with an XDMF side file
+               snap_KKKK.xdmf  (ParaView, meshio)
     checkpoint.hdf5            the state to continue from, bit for bit
     outcomes.json              the outcome at each configured time (pyexp.remnants.outcome)
 
@@ -16,7 +18,12 @@ Nothing is lost: a checkpoint is written every ``output.checkpoint_interval`` wa
 on SIGTERM / SIGINT (then the run stops as ``interrupted``) and at the end. Running the same
 configuration again resumes from the checkpoint; chunk boundaries fall on the same steps and
 times either way (every ``output.chunk_steps`` steps and at every output time), so a resumed
-run equals an uninterrupted one bit for bit (same thread count). A non-finite value in the state
+run equals an uninterrupted one bit for bit (same thread count and build). Every output names
+the code that made it (``pyexp.provenance``: version, git revision, compiler and flags in
+``run.json``'s ``code``, the snapshots' ``/Code``, the checkpoint and the catalogue); a
+checkpoint written by another revision is resumed only with ``allow_code_change`` (recorded
+in ``run.json`` as ``code_changes``), and ``supersede`` moves a stale run aside so that a sweep
+can compute it again. A non-finite value in the state
 stops the run as ``failed``, naming the step, the quantity and the particle; the snapshots
 written before stay. A run already ``done`` is not recomputed.
 """
@@ -36,14 +43,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, ic, remnants, snapshots, sph
-from .catalogue import RUN_COLUMNS, Catalogue
+from . import __version__, ic, provenance, remnants, snapshots, sph
+from .catalogue import Catalogue, row_of_record
 from .config import ConfigError, RunConfig, material_of, resolved, run_id, to_toml
 from .constants import G_NEWTON
 from .eos import tillotson
 from .materials import softened
 
-__all__ = ["run", "validate", "RunResult", "RunFailed", "RunBusy", "workspace_path", "run_directory"]
+__all__ = ["run", "validate", "RunResult", "RunFailed", "RunBusy", "CodeChanged", "workspace_path",
+           "run_directory", "is_stale", "checkpoint_code_problem", "supersede"]
 
 CONSERVED_COLUMNS = ("t", "steps", "dt", "mass", "px", "py", "pz", "lx", "ly", "lz", "kinetic",
                      "internal", "elastic", "potential", "max_damage")
@@ -53,6 +61,12 @@ CONSERVED_UNITS = ("s", "1", "s", "kg", "kg m/s", "kg m/s", "kg m/s", "kg m^2/s"
 
 class RunFailed(RuntimeError):
     """The run stopped on a non-finite value (message: step, quantity, particle)."""
+
+
+class CodeChanged(ConfigError):
+    """A run's checkpoint was written by another code revision (or checkpoint format) than the
+    installed one; resuming it would make one result from two codes. Bad input (exit 2):
+    nothing was computed."""
 
 
 @dataclass
@@ -115,31 +129,6 @@ def _conserved_row(state, stats):
     return (state.t, state.steps, stats.get("dt", 0.0), float(state.m.sum()), *p, *ang,
             state.kinetic_energy(), state.internal_energy(), state.elastic_energy(),
             state.potential_energy(), float(state.damage.max()))
-
-
-def _write_xdmf(h5_path: Path, n: int, t: float) -> None:
-    name = h5_path.name
-
-    def attr(label, dataset, kind="Scalar", dims=""):
-        shape = f"{n}{dims}"
-        return (f'      <Attribute Name="{label}" AttributeType="{kind}" Center="Node">\n'
-                f'        <DataItem Dimensions="{shape}" NumberType="Float" Precision="8" '
-                f'Format="HDF">{name}:/PartType0/{dataset}</DataItem>\n      </Attribute>\n')
-
-    text = ('<?xml version="1.0" ?>\n<Xdmf Version="3.0">\n  <Domain>\n'
-            '    <Grid Name="particles" GridType="Uniform">\n'
-            f'      <Time Value="{t!r}"/>\n'
-            f'      <Topology TopologyType="Polyvertex" NumberOfElements="{n}"/>\n'
-            '      <Geometry GeometryType="XYZ">\n'
-            f'        <DataItem Dimensions="{n} 3" NumberType="Float" Precision="8" Format="HDF">'
-            f'{name}:/PartType0/Coordinates</DataItem>\n      </Geometry>\n'
-            + attr("Velocity (m/s)", "Velocities", "Vector", " 3")
-            + attr("Density (kg/m^3)", "Densities")
-            + attr("Pressure (Pa)", "Pressures")
-            + attr("Damage", "Damage")
-            + attr("Mass (kg)", "Masses")
-            + '    </Grid>\n  </Domain>\n</Xdmf>\n')
-    _atomic_write_text(h5_path.with_suffix(".xdmf"), text)
 
 
 class _Signals:
@@ -357,13 +346,17 @@ def validate(config: RunConfig) -> None:
 
 
 def run(config: RunConfig, workspace=None, threads: int | None = None, progress: bool = True,
-        catalogue: bool = True, max_wall_seconds: float | None = None) -> RunResult:
+        catalogue: bool = True, max_wall_seconds: float | None = None,
+        allow_code_change: bool = False) -> RunResult:
     """Runs (or resumes, or returns the finished result of) the collision of ``config``.
 
     ``workspace``: folder of run directories and ``catalog.sqlite`` (default
     ``$PYEXP_WORKSPACE`` or ``./runs``). ``threads``: OpenMP threads (default: as OpenMP
     decides). ``catalogue=False`` leaves the catalogue to the caller (a sweep's client).
     ``max_wall_seconds``: stop (checkpointed, ``interrupted``) after this much wall time.
+    ``allow_code_change``: resume a checkpoint written by another code revision (recorded in
+    ``run.json`` as ``code_changes``); without it such a resume raises ``CodeChanged`` before
+    anything is computed.
     """
     if not isinstance(config, RunConfig):
         raise ConfigError(f"config = {config!r} must be a pyexp.config.RunConfig")
@@ -377,8 +370,12 @@ def run(config: RunConfig, workspace=None, threads: int | None = None, progress:
     (run_dir / "snapshots").mkdir(parents=True, exist_ok=True)
     lock = _lock(run_dir)
     try:
+        if not allow_code_change:
+            problem = checkpoint_code_problem(run_dir)
+            if problem:
+                raise CodeChanged(problem)
         return _finished(run_dir) or _run_locked(config, ws, run_dir, threads, progress,
-                                                 catalogue, max_wall_seconds)
+                                                 catalogue, max_wall_seconds, allow_code_change)
     finally:
         lock.close()
 
@@ -421,7 +418,58 @@ def _lock(run_dir: Path):
     return handle
 
 
-def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seconds):
+def checkpoint_code_problem(run_dir: Path) -> str | None:
+    """Why the checkpoint of ``run_dir`` cannot be resumed by this installation (written by
+    another code revision, or in another checkpoint format), or None (no checkpoint, or the
+    same code)."""
+    path = Path(run_dir) / "checkpoint.hdf5"
+    if not path.exists():
+        return None
+    fmt, code = provenance.checkpoint_provenance(path)
+    here = provenance.code_info()
+    if fmt == provenance.CHECKPOINT_FORMAT and provenance.same_code(code, here):
+        return None
+    return (f"run {Path(run_dir).name}: its checkpoint ({path}) was written by pyexp "
+            f"{provenance.revision_label(code)} (checkpoint format {fmt}), this is "
+            f"{provenance.revision_label(here)} (format {provenance.CHECKPOINT_FORMAT}); resuming "
+            "would make one result from two codes. Pass --allow-code-change to resume anyway "
+            "(recorded in its run.json), or sweep with --recompute-stale to start it again "
+            "(the old run directory is kept under superseded/)")
+
+
+def is_stale(run_dir: Path) -> bool:
+    """Whether the run in ``run_dir`` was made (or last continued) by another code than the
+    installed one: its ``run.json`` records another, or no, ``code``."""
+    record_path = Path(run_dir) / "run.json"
+    try:
+        record = json.loads(record_path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    return not provenance.same_code(record.get("code"))
+
+
+def supersede(run_dir: Path) -> Path:
+    """Moves a run directory aside, to ``WORKSPACE/superseded/RUN_ID.REVISION.TIME/``, so that
+    its configuration can be computed again; nothing is deleted. Returns the new place.
+    Raises RunBusy when a live process holds the run."""
+    run_dir = Path(run_dir)
+    lock = _lock(run_dir)
+    try:
+        try:
+            label = provenance.revision_label(json.loads((run_dir / "run.json").read_text()).get("code"))
+        except (OSError, json.JSONDecodeError):
+            label = "unknown"
+        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
+        target = run_dir.parent / "superseded" / f"{run_dir.name}.{label}.{stamp}"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(run_dir, target)
+    finally:
+        lock.close()
+    return target
+
+
+def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seconds,
+                allow_code_change=False):
     rid = run_dir.name
     record_path = run_dir / "run.json"
     record = json.loads(record_path.read_text()) if record_path.exists() else {}
@@ -433,9 +481,11 @@ def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seco
     _atomic_write_text(run_dir / "config.json", json.dumps(full, indent=1))
     imp, out = config.impact, config.output
     record.update({
-        "run_id": rid, "v_imp": imp.v_imp, "theta_imp": imp.theta_imp, "n_particles": imp.n_total,
+        "run_id": rid, "v_imp": imp.v_imp, "theta_imp": imp.theta_imp,
+        "n_requested": imp.n_total, "n_particles": record.get("n_particles"),
         "radius": imp.radius, "material": imp.material, "friction_angle": imp.friction_angle,
         "t_end": out.t_end, "seed": imp.seed, "code_version": __version__,
+        "code_revision": provenance.code_revision(), "code": provenance.code_info(),
         "created_at": record.get("created_at", _now()), "threads": sph.thread_report()[1],
         "host": platform.node(), "pid": os.getpid(), "run_dir": str(run_dir.resolve()),
         "config_json": json.dumps(full),
@@ -447,7 +497,7 @@ def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seco
         record.update(status=status, **extra)
         _atomic_write_text(record_path, json.dumps(record, indent=1))
         if cat is not None:
-            cat.upsert_run({k: v for k, v in record.items() if k in RUN_COLUMNS})
+            cat.upsert_run(row_of_record(record))
 
     start = time.perf_counter()
     checkpoint_path = run_dir / "checkpoint.hdf5"
@@ -459,6 +509,13 @@ def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seco
     try:
         save("running")
         if checkpoint_path.exists():
+            problem = checkpoint_code_problem(run_dir)
+            if problem:                          # allowed (run() refuses otherwise): recorded
+                fmt, old = provenance.checkpoint_provenance(checkpoint_path)
+                record.setdefault("code_changes", []).append({
+                    "at": _now(), "checkpoint_code": old, "checkpoint_format": fmt,
+                    "resumed_with": provenance.code_info(), "allow_code_change": True})
+                record["allow_code_change"] = True
             state = snapshots.read_checkpoint(checkpoint_path)
             outcomes = json.loads(outcomes_path.read_text()) if outcomes_path.exists() else []
             outcomes = [o for o in outcomes if o["t"] <= state.t]
@@ -472,6 +529,8 @@ def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seco
             outcomes = []
             _atomic_write_text(conserved_path, "# units: " + ", ".join(CONSERVED_UNITS) + "\n"
                                + ",".join(CONSERVED_COLUMNS) + "\n")
+        record["n_particles"] = state.n
+        record["m_target"] = float(state.m[state.body == 0].sum())     # kg, the target's mass
         snap_times = out.snapshot_schedule()
         derived = ic.two_body_derived(imp.radius, material)
         t_acc = derived["t_acc_s"]
@@ -518,7 +577,7 @@ def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seco
                     tmp = path.with_name(path.stem + ".tmp.hdf5")
                     snapshots.write_snapshot(tmp, state)
                     os.replace(tmp, path)           # a killed run never leaves half a snapshot
-                    _write_xdmf(path, state.n, state.t)
+                    snapshots.write_xdmf(path, state.n, state.t)
 
         def measure_outcomes_due():
             done_times = {o["t"] for o in outcomes}
@@ -593,7 +652,7 @@ def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seco
             tmp = path.with_name(path.stem + ".tmp.hdf5")
             snapshots.write_snapshot(tmp, state)
             os.replace(tmp, path)
-            _write_xdmf(path, state.n, state.t)
+            snapshots.write_xdmf(path, state.n, state.t)
         if cat is not None:
             cat.set_outcomes(rid, outcomes)
         save("done", steps=state.steps, t=state.t, wall_seconds=wall, finished_at=_now(),

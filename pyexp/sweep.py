@@ -30,7 +30,7 @@ from itertools import product
 from pathlib import Path
 
 from . import config as cfg
-from .catalogue import Catalogue, RUN_COLUMNS
+from .catalogue import Catalogue, row_of_record
 
 __all__ = ["grid", "sweep", "SweepReport"]
 
@@ -65,9 +65,10 @@ class SweepReport:
     computed: int
     failed: list
     records: list
+    superseded: list = None       # (run id, where its old directory went) of recomputed stale runs
 
 
-def _run_one(config_tables: dict, workspace: str, threads: int) -> dict:
+def _run_one(config_tables: dict, workspace: str, threads: int, allow_code_change: bool = False) -> dict:
     """Worker side: run one configuration, catalogue off; return its record and outcomes."""
     from . import config as cfg_  # noqa: PLC0415
     from . import simulation  # noqa: PLC0415
@@ -75,14 +76,15 @@ def _run_one(config_tables: dict, workspace: str, threads: int) -> dict:
 
     return_freed_memory_to_os()
     conf = cfg_.from_dict(config_tables)
-    result = simulation.run(conf, workspace, threads=threads, progress=False, catalogue=False)
+    result = simulation.run(conf, workspace, threads=threads, progress=False, catalogue=False,
+                            allow_code_change=allow_code_change)
     record = json.loads((result.run_dir / "run.json").read_text())
     return {"record": record, "outcomes": result.outcomes, "status": result.status}
 
 
 def _record_in_catalogue(cat: Catalogue, payload: dict) -> None:
     record = payload["record"]
-    cat.upsert_run({k: v for k, v in record.items() if k in RUN_COLUMNS})
+    cat.upsert_run(row_of_record(record))
     if payload["status"] == "done":
         cat.set_outcomes(record["run_id"], payload["outcomes"])
 
@@ -98,8 +100,15 @@ def _done_payload(run_dir: Path):
 
 def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
           threads_per_run: int = 1, scheduler: str | None = None, retries: int = 2,
-          progress: bool = True) -> SweepReport:
-    """Computes every configuration not yet done and records all of them in the catalogue."""
+          progress: bool = True, recompute_stale: bool = False,
+          allow_code_change: bool = False) -> SweepReport:
+    """Computes every configuration not yet done and records all of them in the catalogue.
+
+    A run made by another code revision than the installed one (``simulation.is_stale``) counts
+    as done unless ``recompute_stale``: then its directory is moved to ``WORKSPACE/superseded/``
+    (nothing is deleted) and it is computed again. An unfinished run whose checkpoint another
+    revision wrote is started again under ``recompute_stale``, resumed under
+    ``allow_code_change``, and otherwise reported as failed with the reason, uncomputed."""
     from . import simulation  # noqa: PLC0415
 
     if engine not in ("local", "dask"):
@@ -114,10 +123,19 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     ws = simulation.workspace_path(workspace)
     simulation._check_workspace(ws)
     cat = Catalogue(ws / "catalog.sqlite")
-    records, failed, todo, skipped = [], [], [], 0
+    records, failed, todo, skipped, superseded = [], [], [], 0, []
     try:
         for conf in configs:
-            payload = _done_payload(ws / cfg.run_id(conf))
+            run_dir = ws / cfg.run_id(conf)
+            payload = _done_payload(run_dir)
+            stale = payload is not None and simulation.is_stale(run_dir)
+            problem = simulation.checkpoint_code_problem(run_dir) if payload is None else None
+            if recompute_stale and (stale or problem):
+                superseded.append((run_dir.name, simulation.supersede(run_dir)))
+                payload = problem = None
+            if problem and not allow_code_change:
+                failed.append((run_dir.name, problem))
+                continue
             if payload is not None:
                 _record_in_catalogue(cat, payload)
                 records.append(payload["record"])
@@ -127,9 +145,10 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         tables = [cfg.resolved_tables(c) for c in todo]
         bar = _Bar(progress, len(configs), skipped)
         if engine == "local":
-            finished = _local(tables, str(ws), workers, threads_per_run, retries)
+            finished = _local(tables, str(ws), workers, threads_per_run, retries, allow_code_change)
         else:
-            finished = _dask(tables, str(ws), workers, threads_per_run, scheduler, retries)
+            finished = _dask(tables, str(ws), workers, threads_per_run, scheduler, retries,
+                             allow_code_change)
         # each run is catalogued as it finishes (not when the whole sweep has), so that the
         # catalogue and the progress bar follow a sweep of hours, and an interrupted one loses
         # nothing from its catalogue either
@@ -152,7 +171,7 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         bar.close()
     finally:
         cat.close()
-    return SweepReport(len(configs), skipped, len(todo), failed, records)
+    return SweepReport(len(configs), skipped, len(todo), failed, records, superseded)
 
 
 class _Bar:
@@ -172,7 +191,7 @@ class _Bar:
             self.bar.close()
 
 
-def _local(tables, workspace, workers, threads, retries):
+def _local(tables, workspace, workers, threads, retries, allow_code_change=False):
     """A process pool (spawned processes: OpenMP does not survive fork), yielding (index,
     record or exception) as the runs finish. A broken pool (a lost worker) is rebuilt and the
     unfinished runs resubmitted, up to ``retries`` times."""
@@ -184,7 +203,8 @@ def _local(tables, workspace, workers, threads, retries):
     while pending:
         with ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                  initializer=_worker_init, initargs=(threads,)) as pool:
-            futures = {pool.submit(_run_one, tables[i], workspace, threads): i for i in pending}
+            futures = {pool.submit(_run_one, tables[i], workspace, threads, allow_code_change): i
+                       for i in pending}
             lost = []
             try:
                 yield from _completed_in_pool(futures, attempts, retries, lost)
@@ -220,7 +240,7 @@ def _worker_init(threads):
     os.environ["OMP_NUM_THREADS"] = str(threads)
 
 
-def _dask(tables, workspace, workers, threads, scheduler, retries):
+def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_change=False):
     from dask.distributed import Client, LocalCluster  # noqa: PLC0415
     from dask.distributed import as_completed as as_completed_dask  # noqa: PLC0415
 
@@ -233,7 +253,8 @@ def _dask(tables, workspace, workers, threads, scheduler, retries):
                                env={"OMP_NUM_THREADS": str(threads)})
         client = Client(cluster)
     try:
-        futures = {client.submit(_run_one, t, workspace, threads, retries=retries, pure=False,
+        futures = {client.submit(_run_one, t, workspace, threads, allow_code_change,
+                                 retries=retries, pure=False,
                                  key=f"run-{cfg.run_id(cfg.from_dict(t))}"): i
                    for i, t in enumerate(tables)}
         for fut in as_completed_dask(futures):

@@ -558,7 +558,10 @@ def test_outcome_as_dict_matches_the_catalogue_columns():
     table_columns = {"m_lr_ratio", "m_2nd_ratio", "a", "b", "c", "b_a", "c_a", "shape_class",
                      "hit_and_run", "n_lr"}
     caliper_columns = {"caliper_a", "caliper_b", "caliper_c", "caliper_b_a", "caliper_c_a"}
-    assert set(record) == table_columns | caliper_columns
+    assert set(record) == table_columns | caliper_columns | {"waist_ratio"}
+    from pyexp.catalogue import OUTCOME_COLUMNS
+
+    assert set(record) == set(OUTCOME_COLUMNS) - {"run_id", "t"}
     assert type(record["n_lr"]) is int and type(record["hit_and_run"]) is bool
     assert type(record["shape_class"]) is str and record["shape_class"] in SHAPE_CLASSES
     assert all(type(record[k]) is float for k in record.keys() - {"n_lr", "hit_and_run",

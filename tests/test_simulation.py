@@ -124,7 +124,7 @@ def test_snapshots_are_self_describing_and_open_in_h5py(finished):
     times = []
     for path in snaps:
         with h5py.File(path, "r") as f:
-            times.append(float(f["Header"].attrs["Time"]))
+            times.append(float(f["Header"].attrs["Time"][0]))
             part = f["PartType0"]
             for name, unit in [("Coordinates", "m"), ("Velocities", "m/s"), ("Masses", "kg"),
                                ("Densities", "kg/m^3"), ("InternalEnergies", "J/kg"),
