@@ -1,17 +1,32 @@
 # make demo: set up a fresh Debian machine, then run the main job on its embedded default.
 # make test: set up, then run the test suite.
-# Set-up (idempotent): gfortran and GSL from apt-get where missing (as root), a virtual
-# environment in .venv, the package built with meson-python and installed with its test extras.
+# Set-up (idempotent): gfortran from apt-get where missing (as root, else with sudo), a virtual
+# environment in .venv, and the package installed into it in editable mode with meson-python:
+# the Python sources are used from this folder, the Fortran kernels are compiled in
+# build/native (or build/portable), and an `import pyexp` rebuilds whatever changed since. So
+# `.venv/bin/python -c "import pyexp.sph"` works from this folder as from any other (a regular
+# install was shadowed here by the source folder pyexp/, which has no compiled kernels).
+# Builds: native by default (-march=native: fast, for this CPU only); `make PORTABLE=1 test`
+# (or demo, setup) sets up the portable build instead (-ffp-contract=off, no -march=native: a
+# run resumes bit for bit on any machine of one kind). The last kind set up is the one used.
+# Set-up is redone when the build definition or the dependencies change (pyproject.toml,
+# meson.build, meson.options, this Makefile), or the kind; source changes need no set-up.
 
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 # meson and ninja are installed into the venv; meson-python finds them on PATH
 export PATH := $(abspath $(VENV))/bin:$(PATH)
-STAMP := $(VENV)/.installed
-# fast local build (-march=native); wheels keep the portable default
+ifeq ($(PORTABLE),1)
+BUILD_KIND := portable
+BUILD_ARGS ?= -Csetup-args=-Dportable=true
+else
+BUILD_KIND := native
 BUILD_ARGS ?= -Csetup-args=-Dnative=true
-SOURCES := $(wildcard fortran/*.f90) fortran/f2cmap meson.build meson.options pyproject.toml $(wildcard pyexp/*.py) pyexp/_build_info.py.in catalog/observed_shapes.csv
+endif
+BUILD_DIR := build/$(BUILD_KIND)
+STAMP := $(VENV)/.installed-$(BUILD_KIND)
+SETUP_INPUTS := pyproject.toml meson.build meson.options Makefile
 
 .PHONY: demo test setup system-packages verify bench clean
 
@@ -30,18 +45,20 @@ bench: setup
 setup: $(STAMP)
 
 system-packages:
-	@if ! command -v gfortran >/dev/null 2>&1 || ! [ -e /usr/include/gsl/gsl_version.h ]; then \
-	  echo "installing gfortran and GSL with apt-get"; \
+	@if ! command -v gfortran >/dev/null 2>&1; then \
+	  echo "installing gfortran with apt-get"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 	  $$SUDO apt-get update -qq && \
-	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq gfortran libgsl-dev; \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq gfortran; \
 	fi
 
-$(STAMP): $(SOURCES) | system-packages
+# editable: the import hook of meson-python rebuilds build/KIND when a source changed
+$(STAMP): $(SETUP_INPUTS) | system-packages
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q meson-python meson ninja numpy
-	$(PY) -m pip install -q --no-build-isolation $(BUILD_ARGS) '.[test]'
+	rm -f $(VENV)/.installed $(VENV)/.installed-*
+	$(PY) -m pip install -q --no-build-isolation -Cbuild-dir=$(BUILD_DIR) $(BUILD_ARGS) -e '.[test]'
 	touch $(STAMP)
 
 clean:

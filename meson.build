@@ -44,34 +44,12 @@ add_project_arguments(fc.get_supported_arguments(fortran_flags), language : 'for
 
 # pyexp/_build_info.py: the version, the git revision (and whether the tree had uncommitted
 # changes), compiler, flags and build options. Regenerated at every build (a commit changes the
-# revision without touching a source), rewritten only when its content changes.
-build_info_script = '''
-import hashlib, pathlib, subprocess, sys
-template, output, source_root = sys.argv[1:4]
-values = dict(arg.split("=", 1) for arg in sys.argv[4:])
-def git(*args):
-    try:
-        return subprocess.run(["git", "-C", source_root, *args], capture_output=True, text=True,
-                              check=True, timeout=30).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-revision = git("rev-parse", "HEAD")
-status = git("status", "--porcelain", "--untracked-files=no") if revision else None
-diff = git("diff", "HEAD") if status else ""
-values["GIT_REVISION"] = revision or "unknown"
-values["GIT_DIRTY"] = "None" if revision is None else str(bool(status))
-values["GIT_DIFF_SHA256"] = hashlib.sha256(diff.encode()).hexdigest()[:16] if diff else ""
-text = pathlib.Path(template).read_text()
-for key, value in values.items():
-    text = text.replace("@" + key + "@", value)
-out = pathlib.Path(output)
-if not out.exists() or out.read_text() != text:
-    out.write_text(text)
-'''
+# revision without touching a source), rewritten only when its content changes
+# (pyexp/_write_build_info.py; not installed).
 build_info_py = custom_target('_build_info.py',
   input : 'pyexp/_build_info.py.in',
   output : '_build_info.py',
-  command : [py, '-c', build_info_script, '@INPUT@', '@OUTPUT@', meson.project_source_root(),
+  command : [py, files('pyexp/_write_build_info.py'), '@INPUT@', '@OUTPUT@', meson.project_source_root(),
              'VERSION=' + meson.project_version(),
              'FORTRAN_COMPILER=' + fc.get_id() + ' ' + fc.version(),
              'FORTRAN_FLAGS=' + ' '.join(fc.get_supported_arguments(fortran_flags) + ['-fopenmp']),

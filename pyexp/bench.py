@@ -210,12 +210,23 @@ def _median_known(values):
     return float(known[len(known) // 2]) if known else None
 
 
+def _child_python(*args: str) -> list[str]:
+    """The command line of a child Python that imports the same pyexp as this process: this
+    interpreter with ``-P`` (no working folder on ``sys.path``)."""
+    return [sys.executable, "-P", *args]
+
+
 def benchmark_in_subprocess(n: int, threads: int, repeats: int = 3) -> dict:
-    """``benchmark(n, threads)`` in a fresh Python process (its own peak RSS)."""
+    """``benchmark(n, threads)`` in a fresh Python process (its own peak RSS).
+
+    The child is started with ``-P`` (Python >= 3.11: the working folder is not put on
+    ``sys.path``), so that the package it imports is the one this process runs, never a source
+    folder ``pyexp/`` in the working folder (the repository root, where the source tree has no
+    compiled kernels)."""
     code = ("import json, sys; from pyexp import bench, memory; "
             "memory.return_freed_memory_to_os(); "
             f"print(json.dumps(bench.benchmark({int(n)}, {int(threads)}, repeats={int(repeats)})))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    out = subprocess.run(_child_python("-c", code), capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"benchmark n = {n}, threads = {threads} failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])

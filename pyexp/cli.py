@@ -694,7 +694,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default ../shared/data/asteroid-shapes)")
     p.add_argument("--out", default="catalog/observed_shapes.csv",
                    help="output CSV (default catalog/observed_shapes.csv, from the project folder; "
-                        "the copy installed with pyexp follows it at the next `make setup`)")
+                        "the editable install of `make setup` reads this very file)")
     p.set_defaults(func=cmd_observed)
 
     p = sub.add_parser("analyse", help="recompute a run's outcomes from its snapshots")

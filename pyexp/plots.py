@@ -12,7 +12,8 @@ import numpy as np
 from . import remnants, snapshots
 
 __all__ = ["remnant_figure", "outcome_maps", "comparison_figure", "snapshot_figure", "sequence_figure",
-           "resolution_figure", "CLASS_MARKERS"]
+           "resolution_figure", "snapshot_run", "snapshot_title", "read_catalogue_export",
+           "CLASS_MARKERS", "NO_LCDB_NOTE"]
 
 
 def remnant_figure(snapshot_path, out_path, m_target: float, title: str = "") -> dict:
@@ -61,6 +62,9 @@ def remnant_figure(snapshot_path, out_path, m_target: float, title: str = "") ->
     plt.close(fig)
     return outcome.as_dict()
 
+
+#: the LCDB table that ``pyexp plot compare`` and ``pyexp observed stats`` read (``--lcdb``)
+LCDB_TABLE = "lcdb_fd_basic_2020Mar25.csv"
 
 CLASS_MARKERS = {"bilobed": ("o", "tab:blue"), "spherical": ("s", "tab:green"),
                  "flat": ("v", "tab:orange"), "elongated": ("D", "tab:red"),
@@ -158,9 +162,21 @@ def comparison_figure(sim_rows, observed_stats, lightcurve_rows, out_path, pdf: 
     ax.legend(fontsize=7, loc="upper left")
     bounds = [r["b_a_max"] for r in lightcurve_rows]
     hx.hist(bounds, bins=np.linspace(0, 1, 26), color="0.6", edgecolor="k")
+    if not bounds:                 # say what is missing where it is missing, not only on stderr
+        hx.text(0.5, 0.5, NO_LCDB_NOTE, transform=hx.transAxes, ha="center", va="center",
+                fontsize=8, bbox={"facecolor": "lightyellow", "edgecolor": "0.5"})
+        hx.set_yticks([])
     hx.set_xlabel("b/a (histogram: lightcurve upper bound 10^(-0.4 A_max), LCDB, D > 80 km)")
     hx.set_ylabel("asteroids")
     return _save(fig, plt, out_path, pdf)
+
+
+#: what the comparison figure says in its lightcurve panel when it was given no LCDB rows
+NO_LCDB_NOTE = (f"No lightcurve bounds: the LCDB table {LCDB_TABLE} was not found.\n"
+                "It is the Asteroid Lightcurve Database's F-D basic table (Warner et al.) as CSV,\n"
+                "in ../shared/data/asteroid-shapes/lcdb/ beside the project; pass its path\n"
+                "with --lcdb. Without it, shape models that have no size of their own\n"
+                "(unscaled convex models) are left out of the observed points as well.")
 
 
 _PROJECTIONS = {"x": (1, 2), "y": (0, 2), "z": (0, 1)}
@@ -192,9 +208,67 @@ def _snapshot_panel(ax, data, colour_by, along, extent=None):
     return sc, extent
 
 
+def snapshot_run(snapshot_path) -> dict:
+    """What run a snapshot belongs to: ``run_id``, ``v_imp`` (m/s), ``theta_imp`` (deg) and
+    ``n`` (particles), each None where nothing says it. Sources, the first that has a value: the
+    snapshot's own ``/Parameters`` (the resolved configuration a run stores in its info, with the
+    run id; the impact set-up's info, with the particles actually made), then the run's
+    ``run.json`` (the snapshot's folder's parent), then, for the run id only, the name of that
+    run directory (WORKSPACE/RUN_ID/snapshots/snap_*.hdf5)."""
+    import json  # noqa: PLC0415
+
+    import h5py  # noqa: PLC0415
+
+    path = Path(snapshot_path)
+    found = {"run_id": None, "v_imp": None, "theta_imp": None, "n": None}
+
+    def offer(key, value):
+        if found[key] is None and value is not None:
+            found[key] = value
+
+    try:
+        with h5py.File(path, "r") as f:
+            info = json.loads(f["Parameters"].attrs["json"]).get("info") or {}
+    except (OSError, KeyError, ValueError):
+        info = {}
+    config = info.get("config") or {}
+    impact = info.get("impact") or {}
+    offer("run_id", config.get("run_id"))
+    offer("v_imp", impact.get("v_imp_m_s"))
+    offer("theta_imp", impact.get("theta_imp_deg"))
+    offer("n", impact.get("n_particles"))
+    imp = config.get("impact") or {}
+    offer("v_imp", imp.get("v_imp"))
+    offer("theta_imp", imp.get("theta_imp"))
+    offer("n", imp.get("n_total"))
+    run_dir = path.parent.parent if path.parent.name == "snapshots" else None
+    if run_dir is not None:
+        try:
+            record = json.loads((run_dir / "run.json").read_text())
+        except (OSError, ValueError):
+            record = {}
+        for key, name in (("run_id", "run_id"), ("v_imp", "v_imp"), ("theta_imp", "theta_imp"),
+                          ("n", "n_particles")):
+            offer(key, record.get(name))
+        offer("run_id", run_dir.name)
+    return found
+
+
+def snapshot_title(snapshot_path) -> str:
+    """The title of a snapshot's figure: its run id and impact conditions, as far as known
+    (``snapshot_run``); the time is in each panel's own title."""
+    r = snapshot_run(snapshot_path)
+    parts = [f"run {r['run_id']}" if r["run_id"] else f"snapshot {Path(snapshot_path).name}"]
+    conditions = [f"{label} = {r[key]:g}{unit}" for key, label, unit in
+                  (("v_imp", "v_imp", " m/s"), ("theta_imp", "theta_imp", " deg"), ("n", "N", ""))
+                  if r[key] is not None]
+    return ": ".join([parts[0], ", ".join(conditions)]) if conditions else parts[0]
+
+
 def snapshot_figure(snapshot_path, out_path, colour_by="damage", along="z", pdf=False) -> Path:
     """The particles of one snapshot projected along ``along`` (x, y or z), coloured by
-    ``body``, ``damage`` or ``density`` (kg/m^3), with a scale bar."""
+    ``body``, ``damage`` or ``density`` (kg/m^3), with a scale bar; titled with the run id and
+    the impact conditions (``snapshot_title``) and the time."""
     from . import snapshots  # noqa: PLC0415
 
     if colour_by not in ("body", "damage", "density"):
@@ -207,6 +281,7 @@ def snapshot_figure(snapshot_path, out_path, colour_by="damage", along="z", pdf=
     sc, _ = _snapshot_panel(ax, data, colour_by, along)
     label = {"body": "body", "damage": "damage D", "density": "density (kg/m^3)"}[colour_by]
     fig.colorbar(sc, ax=ax, label=label)
+    fig.suptitle(snapshot_title(snapshot_path), fontsize=10)
     return _save(fig, plt, out_path, pdf)
 
 
@@ -233,6 +308,7 @@ def sequence_figure(snapshot_paths, out_path, colour_by="damage", along="z", pdf
         ax.axis("off")
     fig.colorbar(sc, ax=axes, label={"body": "body", "damage": "damage D",
                                       "density": "density (kg/m^3)"}[colour_by], shrink=0.8)
+    fig.suptitle(snapshot_title(paths[-1]))
     return _save(fig, plt, out_path, pdf)
 
 
@@ -273,6 +349,38 @@ def resolution_figure(rows, out_path, pdf=False) -> Path:
     r0 = done[0]
     fig.suptitle(f"resolution study: v_imp = {r0['v_imp']:g} m/s, theta_imp = {r0['theta_imp']:g} deg")
     return _save(fig, plt, out_path, pdf)
+
+
+def read_catalogue_export(path) -> list[dict]:
+    """The rows of a catalogue written by ``pyexp catalog export FILE.csv`` (or ``.json``), e.g.
+    the atlas's ``analysis/atlas/atlas.csv``, typed as ``Catalogue.final_table`` gives them, so
+    that ``outcome_maps``, ``comparison_figure`` and ``resolution_figure`` redraw a study's
+    figures from the table alone, without its run directories: empty cells are None, a column
+    of the catalogue takes its type there (``catalogue.RUN_COLUMNS``, ``OUTCOME_COLUMNS``: a run
+    id or revision stays text even where it looks like a number), any other is int or float
+    where it reads as one."""
+    import csv  # noqa: PLC0415
+    import json  # noqa: PLC0415
+
+    from .catalogue import OUTCOME_COLUMNS, RUN_COLUMNS  # noqa: PLC0415
+
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        return json.loads(path.read_text())
+    kinds = {**dict(OUTCOME_COLUMNS), **dict(RUN_COLUMNS)}
+
+    def typed(column, text):
+        if text == "" or text is None:
+            return None
+        for kind in ((kinds[column],) if column in kinds else ()) + (int, float):
+            try:
+                return kind(text)
+            except ValueError:
+                pass
+        return text
+
+    with path.open(newline="") as handle:
+        return [{k: typed(k, v) for k, v in row.items()} for row in csv.DictReader(handle)]
 
 
 def _save(fig, plt, out_path, pdf):

@@ -211,3 +211,20 @@ def test_cli_efficiency_needs_two_thread_counts(capsys):
     assert cli.main(["bench", "--efficiency", "--pairs", "0"]) == 2
     assert cli.main(["bench", "--efficiency", "--n", "50"]) == 2
     assert "--n 50 is too small" in capsys.readouterr().err
+
+
+def test_the_benchmarks_child_python_is_not_shadowed_by_a_source_folder(tmp_path, monkeypatch):
+    # `pyexp bench` measures in child Pythons; started from a folder with a `pyexp/` in it (the
+    # repository root, whose source tree has no compiled kernels) they must still import the
+    # package this process runs
+    import subprocess
+
+    fake = tmp_path / "pyexp"
+    fake.mkdir()
+    (fake / "__init__.py").write_text("raise ImportError('the shadowing source folder')\n")
+    monkeypatch.chdir(tmp_path)
+    out = subprocess.run(bench._child_python("-c", "import pyexp.sph; pyexp.sph.kernels(); "
+                                             "print(pyexp.__file__)"),
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert str(fake) not in out.stdout

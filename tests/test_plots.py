@@ -124,6 +124,91 @@ def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch):
         _non_blank(out)
     assert cli.main(["plot", "snapshot", "--run", result.run_id, "--index", "9",
                      "--workspace", str(ws)]) == 2
+    # the title says which run and which impact, from the snapshot itself (the configuration in
+    # its /Parameters); a copy outside its run directory keeps it
+    titles = _titles_of_saved_figures(monkeypatch)
+    snaps = sorted((result.run_dir / "snapshots").glob("snap_*.hdf5"))
+    plots.snapshot_figure(snaps[-1], tmp_path / "s.png")
+    plots.sequence_figure(snaps, tmp_path / "q.png")
+    lone = tmp_path / "elsewhere" / "snap.hdf5"
+    lone.parent.mkdir()
+    lone.write_bytes(snaps[-1].read_bytes())
+    plots.snapshot_figure(lone, tmp_path / "lone.png")
+    n = conf.impact.n_total
+    for title in titles:
+        assert title.startswith(f"run {result.run_id}: v_imp = {conf.impact.v_imp:g} m/s, "
+                                f"theta_imp = {conf.impact.theta_imp:g} deg, N = {n}"), title
+    assert len(titles) == 3
+    assert plots.snapshot_run(lone)["run_id"] == result.run_id
+
+
+def _titles_of_saved_figures(monkeypatch):
+    """The suptitles of the figures plots._save writes from now on (a list that fills)."""
+    titles, save = [], plots._save
+
+    def recording(fig, plt, out_path, pdf):
+        titles.append(fig._suptitle.get_text() if fig._suptitle else "")
+        return save(fig, plt, out_path, pdf)
+
+    monkeypatch.setattr(plots, "_save", recording)
+    return titles
+
+
+def test_snapshot_title_falls_back_to_the_run_directory(tmp_path):
+    # a snapshot without the configuration in its parameters (written by snapshots.write_snapshot
+    # outside pyexp.simulation.run): the run directory's run.json, then its name
+    import json
+
+    from pyexp import lattice, snapshots
+
+    state = lattice.two_spheres_in_contact(200, radius=5e3)
+    run_dir = tmp_path / "0123456789abcdef"
+    (run_dir / "snapshots").mkdir(parents=True)
+    snap = run_dir / "snapshots" / "snap_0000.hdf5"
+    snapshots.write_snapshot(snap, state)
+    assert plots.snapshot_title(snap) == "run 0123456789abcdef"
+    (run_dir / "run.json").write_text(json.dumps({"run_id": "0123456789abcdef", "v_imp": 150.0,
+                                                  "theta_imp": 30.0, "n_particles": 200}))
+    assert plots.snapshot_title(snap) == ("run 0123456789abcdef: v_imp = 150 m/s, "
+                                          "theta_imp = 30 deg, N = 200")
+
+
+def test_comparison_without_the_lcdb_says_what_is_missing_in_the_figure(tmp_path, monkeypatch):
+    import matplotlib.text
+
+    texts = []
+    save = plots._save
+
+    def recording(fig, plt, out_path, pdf):
+        texts.append([t.get_text() for t in fig.findobj(matplotlib.text.Text)])
+        return save(fig, plt, out_path, pdf)
+
+    monkeypatch.setattr(plots, "_save", recording)
+    stats = {"b_a": [0.8], "c_a": [0.5], "count": 1, "fraction_c_a_below_0_6": 1.0}
+    rows = [{"shape_class": "bilobed", "b_a": 0.5, "c_a": 0.4}]
+    plots.comparison_figure(rows, stats, [], tmp_path / "none.png")
+    plots.comparison_figure(rows, stats, [{"b_a_max": 0.7}], tmp_path / "lcdb.png")
+    without, with_lcdb = texts
+    assert plots.NO_LCDB_NOTE in without
+    assert plots.LCDB_TABLE in plots.NO_LCDB_NOTE and "--lcdb" in plots.NO_LCDB_NOTE
+    assert plots.NO_LCDB_NOTE not in with_lcdb
+    _non_blank(tmp_path / "none.png")
+
+
+def test_catalogue_exports_read_back_typed(tmp_path):
+    ws = tmp_path / "ws"
+    small_catalogue(ws)
+    cat = Catalogue(ws / "catalog.sqlite")
+    cat.upsert_run({"run_id": "1234567890123456", "status": "done", "v_imp": 75.0,
+                    "theta_imp": 20.0, "n_particles": 1000, "radius": 50e3, "created_at": "2026"})
+    rows = cat.final_table()
+    cat.export(tmp_path / "runs.csv")
+    cat.close()
+    back = plots.read_catalogue_export(tmp_path / "runs.csv")
+    assert back == rows                          # the same values and types as the catalogue
+    assert any(r["run_id"] == "1234567890123456" for r in back)    # an id stays text
+    plots.outcome_maps(back, tmp_path / "map.png", v_esc=61.4)
+    _non_blank(tmp_path / "map.png")
 
 
 def test_unscaled_models_take_their_size_from_the_fallback():
@@ -188,7 +273,9 @@ def test_compare_and_stats_use_the_installed_shape_table_from_any_folder(tmp_pat
     small_catalogue(ws)
     monkeypatch.chdir(tmp_path)
     installed = cli._shapes_table(None)
-    assert Path(str(installed)).resolve() != project_table.resolve()
+    # not the working folder's catalog/ (there is none here); in an editable install the
+    # package's data file is the project's table itself, in a regular one a copy of it
+    assert installed != cli.LOCAL_SHAPES_TABLE and installed.is_file()
     assert installed.read_bytes() == project_table.read_bytes()
     with project_table.open(newline="") as handle:
         unsized = sorted({r["name"] for r in csv.DictReader(handle) if not r["diameter_km"]})
