@@ -56,7 +56,7 @@ system-packages:
 $(STAMP): $(SETUP_INPUTS) | system-packages
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q meson-python meson ninja numpy
+	$(PY) -m pip install -q meson-python meson ninja 'numpy<2.4'   # < 2.4: the test extra's (yt)
 	rm -f $(VENV)/.installed $(VENV)/.installed-*
 	$(PY) -m pip install -q --no-build-isolation -Cbuild-dir=$(BUILD_DIR) $(BUILD_ARGS) -e '.[test]'
 	touch $(STAMP)

@@ -24,7 +24,7 @@ RUN_COLUMNS = {
     "run_id": str, "status": str, "v_imp": float, "theta_imp": float, "n_particles": int,
     "n_requested": int, "m_target": float,
     "radius": float, "material": str, "friction_angle": float, "t_end": float, "seed": int,
-    "code_version": str, "code_revision": str, "code_build": str, "allow_code_change": int,
+    "code_version": str, "code_revision": str, "code_source": str, "code_build": str, "setup_revision": int, "allow_code_change": int,
     "created_at": str, "finished_at": str, "wall_seconds": float,
     "steps": int, "t": float, "threads": int, "host": str, "run_dir": str, "error": str,
     "max_damage_at_contact": float, "scheme": str, "stop_reason": str, "config_json": str,
@@ -45,11 +45,21 @@ def row_of_record(record: dict) -> dict:
     row = {k: v for k, v in record.items() if k in RUN_COLUMNS}
     code = record.get("code")
     if isinstance(code, dict):
+        row["code_source"] = code.get("source_sha256")
         row["code_build"] = json.dumps({k: code.get(k) for k in
                                         ("compiler", "flags", "buildtype", "native", "portable")})
     if "allow_code_change" in row:
         row["allow_code_change"] = int(bool(row["allow_code_change"]))
     return row
+
+
+def _add_missing_columns(table, columns: dict) -> None:
+    """Adds the columns a catalogue made by an older version lacks, each with its type
+    (sqlite-utils' add_missing_columns would make them BLOB)."""
+    have = set(table.columns_dict)
+    for name, kind in columns.items():
+        if name not in have:
+            table.add_column(name, kind)
 
 
 def _clean(row: dict) -> dict:
@@ -68,12 +78,12 @@ class Catalogue:
         if "runs" not in self.db.table_names():
             self.db["runs"].create(RUN_COLUMNS, pk="run_id")
         else:
-            self.db["runs"].add_missing_columns([{k: v for k, v in RUN_COLUMNS.items()}])
+            _add_missing_columns(self.db["runs"], RUN_COLUMNS)
         if "outcomes" not in self.db.table_names():
             self.db["outcomes"].create(OUTCOME_COLUMNS, pk=("run_id", "t"))
             self.db["outcomes"].create_index(["run_id"])
         else:
-            self.db["outcomes"].add_missing_columns([dict(OUTCOME_COLUMNS)])
+            _add_missing_columns(self.db["outcomes"], OUTCOME_COLUMNS)
 
     def close(self):
         self.db.close()
@@ -121,7 +131,7 @@ class Catalogue:
             "SELECT r.run_id, r.status, r.v_imp, r.theta_imp, r.n_particles, r.n_requested,"
             " r.m_target, r.radius, r.material,"
             " r.friction_angle, r.t_end, r.t, r.scheme, r.stop_reason, r.seed, r.steps,"
-            " r.wall_seconds, r.threads, r.code_version, r.code_revision,"
+            " r.wall_seconds, r.threads, r.code_version, r.code_revision, r.code_source,"
             " r.max_damage_at_contact, o.t AS outcome_t, o.m_lr_ratio, o.m_2nd_ratio, o.a, o.b,"
             " o.c, o.b_a, o.c_a, o.shape_class, o.hit_and_run, o.n_lr, o.waist_ratio FROM runs r"
             " LEFT JOIN outcomes o ON o.run_id = r.run_id"

@@ -306,10 +306,12 @@ def cmd_catalog(args) -> int:
             if args.stale:
                 from . import provenance
 
-                here = provenance.code_revision()
-                rows = [r for r in rows if r.get("code_revision") != here]
-                print(f"{len(rows)} runs made by another code revision than the installed "
-                      f"{here} (pyexp sweep ... --recompute-stale computes them again)")
+                here = provenance.code_source()
+                rows = [r for r in rows if r.get("code_source") != here]
+                print(f"{len(rows)} runs made by other code than the installed "
+                      f"{provenance.code_revision()} (sources {here}); `pyexp sweep ... "
+                      "--recompute-stale` over their conditions moves them to "
+                      "WORKSPACE/superseded/ and computes them again")
             print(_table(rows, _LIST_COLUMNS + (("code_revision",) if args.stale else ())))
         elif args.action == "show":
             if not args.arg:
@@ -378,7 +380,10 @@ def cmd_sweep(args) -> int:
     print(f"sweep: {report.total} runs, {report.skipped} already done, {report.computed} computed, "
           f"{len(report.failed)} failed; catalogue {(workspace / 'catalog.sqlite').resolve()}")
     for rid, where in report.superseded or []:
-        print(f"  {rid}: made by another code revision; recomputed, the old run kept in {where}")
+        print(f"  {rid}: made by other code (or an older set-up); moved to {where}")
+    if report.stale_kept:
+        print(f"  {len(report.stale_kept)} of the runs already done were made by other code than "
+              "the installed one (pyexp catalog list --stale); --recompute-stale computes them again")
     for rid, error in report.failed:
         print(f"  {rid}: {error}")
     return 1 if report.failed else 0

@@ -298,9 +298,11 @@ def resolved_tables(config: RunConfig) -> dict:
 
 
 def resolved(config: RunConfig) -> dict:
-    """The fully resolved configuration, with the code version and run id (JSON-able)."""
+    """The fully resolved configuration, with the code version, the setup revision and the run
+    id (JSON-able)."""
     tables = resolved_tables(config)
-    return {**tables, "run_id": run_id(config), "code_version": __version__}
+    return {**tables, "run_id": run_id(config), "code_version": __version__,
+            "setup_revision": SETUP_REVISION}
 
 
 #: Revision of what a configuration's set-up means, part of every run id: bump it when the same

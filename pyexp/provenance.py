@@ -3,7 +3,10 @@ this installation (from ``pyexp._build_info``, written by meson at build time), 
 version of the checkpoints it writes.
 
 Every ``run.json``, snapshot (``/Code``), checkpoint and catalogue row records ``code_info()``.
-A checkpoint written by another revision is not resumed unless the user allows it
+Two builds are the same code when the digest of the sources that make results agrees
+(``source_sha256``: the Fortran kernels, the Python package and the build definition, computed
+at build time by ``pyexp/_write_build_info.py``; documentation, tests and data do not enter, and
+no git is needed). A checkpoint written by other code is not resumed unless the user allows it
 (``pyexp run --allow-code-change``): the new code may integrate differently, and a run whose
 first half came from other physics could not be told apart from one that did not.
 """
@@ -13,7 +16,7 @@ from __future__ import annotations
 import json
 
 __all__ = ["CHECKPOINT_FORMAT", "checkpoint_attributes", "checkpoint_provenance", "code_info",
-           "code_revision", "revision_label", "same_code"]
+           "code_revision", "code_source", "revision_label", "same_code"]
 
 #: Version of the checkpoint file layout (``/Checkpoint`` in pyexp.snapshots). Bump it whenever
 #: a checkpoint written before could not be read back bit for bit by the new code.
@@ -25,18 +28,21 @@ def code_info() -> dict:
     """The build of this installation: ``version``, ``git_revision`` (40 hex digits, or
     "unknown" outside a git checkout), ``git_dirty`` (True when the tree had uncommitted changes
     to tracked files at build time, None when unknown), ``compiler``, ``flags``, ``buildtype``,
-    ``optimization``, ``git_diff_sha256`` (of the uncommitted changes, "" when clean), ``native``
-    (built with -march=native) and ``portable``
-    (-ffp-contract=off, no -march=native)."""
+    ``optimization``, ``git_diff_sha256`` (of the uncommitted changes, "" when clean),
+    ``source_sha256`` (of the sources that make results: what ``same_code`` compares),
+    ``native`` (built with -march=native) and ``portable`` (-ffp-contract=off, no
+    -march=native)."""
     try:
         from . import _build_info as b  # noqa: PLC0415 (written by meson)
     except ImportError:
         return {"version": "0+unknown", "git_revision": "unknown", "git_dirty": None,
                 "compiler": "unknown", "flags": "unknown", "buildtype": "unknown",
-                "optimization": "unknown", "git_diff_sha256": "", "native": None, "portable": None}
+                "optimization": "unknown", "git_diff_sha256": "", "source_sha256": "",
+                "native": None, "portable": None}
     return {"version": b.VERSION, "git_revision": b.GIT_REVISION, "git_dirty": b.GIT_DIRTY,
             "compiler": b.FORTRAN_COMPILER, "flags": b.FORTRAN_FLAGS, "buildtype": b.BUILDTYPE,
-            "optimization": b.OPTIMIZATION, "git_diff_sha256": b.GIT_DIFF_SHA256, "native": b.NATIVE, "portable": b.PORTABLE}
+            "optimization": b.OPTIMIZATION, "git_diff_sha256": b.GIT_DIFF_SHA256,
+            "source_sha256": b.SOURCE_SHA256, "native": b.NATIVE, "portable": b.PORTABLE}
 
 
 def revision_label(info: dict | None) -> str:
@@ -58,14 +64,19 @@ def code_revision() -> str:
 
 def same_code(recorded: dict | None, current: dict | None = None) -> bool:
     """Whether a result's recorded ``code_info()`` names the same code as ``current`` (default:
-    this installation): the same ``revision_label`` (version, revision, and for a build with
-    uncommitted changes the digest of those changes) and a known revision. Compiler flags are
-    not compared: they are recorded, and a portable and a native build of one revision are the
-    same code (their last bits may differ; the README says which build resumes bit for bit)."""
+    this installation): the same ``source_sha256``, the digest of the sources that make results
+    (so a commit of documentation or tests changes nothing, and a tree without git still
+    resumes its own runs). A result that recorded no digest (made before provenance) is never
+    the same. Compiler flags are not compared: they are recorded (a change of build within the
+    same code is listed in run.json's ``code_changes``)."""
     current = current or code_info()
-    if not recorded or recorded.get("git_revision") in (None, "unknown"):
-        return False
-    return revision_label(recorded) == revision_label(current)
+    digest = (recorded or {}).get("source_sha256")
+    return bool(digest) and digest == current.get("source_sha256")
+
+
+def code_source() -> str:
+    """``code_info()["source_sha256"]``: what the catalogue's ``code_source`` column holds."""
+    return code_info()["source_sha256"]
 
 
 def checkpoint_provenance(path) -> tuple:

@@ -82,11 +82,18 @@ FLAT_HEMISPHERICAL_MASS_RATIO = 1.0
 MERGER_MASS_RATIO = 2.0
 
 #: Half-width of the band |M_lr / M_target - 2.0| <= tolerance counted as "= 2.0" for bilobed
-#: bodies. A merger in a simulation never keeps every particle: a few percent of the mass
-#: leaves as ejecta, and at 1e5 particles single escaping particles quantise the mass. 0.05 of
-#: M_target is 2.5 % of the total mass of the two bodies, which admits such mergers while
-#: keeping out outcomes that lost a sizeable fraction of a body (elongated, M_lr < 2.0).
-#: The paper gives no number; this is the project's choice.
+#: bodies (Table 1 asks M_lr = 2.0 M_target). The project's choice, not the paper's; measured
+#: with equal-mass bodies (analysis/merger_mass_loss.py, analysis/merger_mass_loss.csv; early
+#: stop and late phase as in the atlas): complete mergers lose 0 particles at 50 and 100 m/s
+#: (15 and 30 deg; 2000, 4000 and 8000 particles) and 0.004-0.005 M_target at 150 m/s, 15 deg
+#: (4 and 10 particles at 2000 and 4000). So 0.05, 2.5 % of both bodies, is ten times what the
+#: mergers measured lose and far above one particle's 1/n_body (5e-4 at 4000), at any
+#: resolution of the study; what it keeps out is physical loss, the 1.5-3 % of the mergers at
+#: 175-200 m/s (the first atlas: M_lr 1.93-1.97), which converges with resolution (the
+#: 200 m/s, 15 deg check: 1.895-1.907 from 2000 to 64 000 particles). Mass does not tell two
+#: lobes from one: 150 m/s, 15 deg keeps M_lr 1.996 as a single elongated lobe (waist_ratio
+#: 1.00), while the 50 m/s mergers read 0.53-0.56 and 100 m/s, 30 deg 0.69-0.71; the catalogue
+#: records waist_ratio beside the class, which stays Table 1's.
 BILOBED_MASS_TOLERANCE = 0.05
 
 #: Every value `classify` can return.
@@ -283,9 +290,11 @@ def waist_ratio(x, m, h, bandwidth=WAIST_PROFILE_BANDWIDTH):
     The mass per unit length along the eigenvector of the smallest principal moment of inertia
     (the long axis a of ``axes``), lambda(s) = sum_k m_k G(s - s_k; bandwidth h) with G a unit
     Gaussian, is sampled every h/4. With two or more local maxima, the ratio is the minimum of
-    lambda between the two highest maxima over the lower of the two: near 0 for two lobes
+    lambda between two maxima over the lower of the two: near 0 for two lobes
     joined by a thin neck, 1 - (particle noise) for a body with one lobe. With one maximum
-    (an ellipsoid, a sphere) it is exactly 1.
+    (an ellipsoid, a sphere) it is exactly 1. With several maxima every pair is taken and the
+    deepest dip relative to the lower maximum of its pair counts, so that noise peaks inside
+    one lobe cannot hide the neck to the other.
 
     Parameters
     ----------
@@ -320,9 +329,12 @@ def waist_ratio(x, m, h, bandwidth=WAIST_PROFILE_BANDWIDTH):
     peaks = np.flatnonzero((inner > profile[:-2]) & (inner >= profile[2:])) + 1
     if len(peaks) < 2:
         return 1.0
-    first, second = sorted(peaks[np.argsort(profile[peaks])[-2:]])
-    neck = float(profile[first:second + 1].min())
-    return neck / float(min(profile[first], profile[second]))
+    deepest = 1.0
+    for k, first in enumerate(peaks[:-1]):
+        for second in peaks[k + 1:]:
+            neck = float(profile[first:second + 1].min())
+            deepest = min(deepest, neck / float(min(profile[first], profile[second])))
+    return deepest
 
 
 def _hull_vertex_indices(points):

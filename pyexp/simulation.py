@@ -51,7 +51,7 @@ from .eos import tillotson
 from .materials import softened
 
 __all__ = ["run", "validate", "RunResult", "RunFailed", "RunBusy", "CodeChanged", "workspace_path",
-           "run_directory", "is_stale", "checkpoint_code_problem", "supersede"]
+           "run_directory", "is_stale", "checkpoint_code_problem", "supersede", "current_run_id"]
 
 CONSERVED_COLUMNS = ("t", "steps", "dt", "mass", "px", "py", "pz", "lx", "ly", "lz", "kinetic",
                      "internal", "elastic", "potential", "max_damage")
@@ -429,9 +429,11 @@ def checkpoint_code_problem(run_dir: Path) -> str | None:
     here = provenance.code_info()
     if fmt == provenance.CHECKPOINT_FORMAT and provenance.same_code(code, here):
         return None
+    theirs = (code or {}).get("source_sha256") or "unknown"
     return (f"run {Path(run_dir).name}: its checkpoint ({path}) was written by pyexp "
-            f"{provenance.revision_label(code)} (checkpoint format {fmt}), this is "
-            f"{provenance.revision_label(here)} (format {provenance.CHECKPOINT_FORMAT}); resuming "
+            f"{provenance.revision_label(code)} (sources {theirs}, checkpoint format {fmt}), "
+            f"this is {provenance.revision_label(here)} (sources {here['source_sha256']}, format "
+            f"{provenance.CHECKPOINT_FORMAT}); resuming "
             "would make one result from two codes. Pass --allow-code-change to resume anyway "
             "(recorded in its run.json), or sweep with --recompute-stale to start it again "
             "(the old run directory is kept under superseded/)")
@@ -446,6 +448,20 @@ def is_stale(run_dir: Path) -> bool:
     except (OSError, json.JSONDecodeError):
         return False
     return not provenance.same_code(record.get("code"))
+
+
+def current_run_id(run_dir: Path) -> str | None:
+    """The run id this code gives the configuration of ``run_dir`` (its ``config.json``): the
+    directory's own name, or another one for a run made under an older ``SETUP_REVISION``
+    (whose id no configuration reaches any more); None when the configuration cannot be read
+    by this code."""
+    from .config import _SECTIONS, from_dict  # noqa: PLC0415
+
+    try:
+        data = json.loads((Path(run_dir) / "config.json").read_text())
+        return run_id(from_dict({k: v for k, v in data.items() if k in _SECTIONS}))
+    except (OSError, ValueError, TypeError):
+        return None
 
 
 def supersede(run_dir: Path) -> Path:
@@ -480,12 +496,20 @@ def _run_locked(config, ws, run_dir, threads, progress, catalogue, max_wall_seco
     _atomic_write_text(run_dir / "config.toml", to_toml(config))
     _atomic_write_text(run_dir / "config.json", json.dumps(full, indent=1))
     imp, out = config.impact, config.output
+    here = provenance.code_info()
+    before = record.get("code")
+    if before and before != here and provenance.same_code(before, here):
+        # the same code built another way (flags, compiler, host's -march=native): recorded,
+        # since the last bits may differ from an uninterrupted run
+        record.setdefault("code_changes", []).append({
+            "at": _now(), "previous_build": before, "resumed_with": here, "host": platform.node()})
     record.update({
         "run_id": rid, "v_imp": imp.v_imp, "theta_imp": imp.theta_imp,
         "n_requested": imp.n_total, "n_particles": record.get("n_particles"),
         "radius": imp.radius, "material": imp.material, "friction_angle": imp.friction_angle,
         "t_end": out.t_end, "seed": imp.seed, "code_version": __version__,
-        "code_revision": provenance.code_revision(), "code": provenance.code_info(),
+        "code_revision": provenance.code_revision(), "code": here,
+        "setup_revision": full["setup_revision"],
         "created_at": record.get("created_at", _now()), "threads": sph.thread_report()[1],
         "host": platform.node(), "pid": os.getpid(), "run_dir": str(run_dir.resolve()),
         "config_json": json.dumps(full),

@@ -66,6 +66,7 @@ class SweepReport:
     failed: list
     records: list
     superseded: list = None       # (run id, where its old directory went) of recomputed stale runs
+    stale_kept: list = None       # ids of done runs made by other code, counted as done
 
 
 def _run_one(config_tables: dict, workspace: str, threads: int, allow_code_change: bool = False) -> dict:
@@ -123,16 +124,33 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     ws = simulation.workspace_path(workspace)
     simulation._check_workspace(ws)
     cat = Catalogue(ws / "catalog.sqlite")
-    records, failed, todo, skipped, superseded = [], [], [], 0, []
+    records, failed, todo, skipped, superseded, stale_kept = [], [], [], 0, [], []
     try:
+        if recompute_stale:
+            # runs of these conditions made under an older set-up revision have other ids
+            # (config.SETUP_REVISION): moved aside too, so that no figure shows both
+            wanted = {cfg.run_id(c) for c in configs}
+            for old in sorted(p.parent for p in ws.glob("*/config.json")):
+                now_id = simulation.current_run_id(old)
+                if now_id in wanted and now_id != old.name:
+                    try:
+                        superseded.append((old.name, simulation.supersede(old)))
+                    except simulation.RunBusy as exc:
+                        failed.append((old.name, str(exc)))
         for conf in configs:
             run_dir = ws / cfg.run_id(conf)
             payload = _done_payload(run_dir)
             stale = payload is not None and simulation.is_stale(run_dir)
             problem = simulation.checkpoint_code_problem(run_dir) if payload is None else None
             if recompute_stale and (stale or problem):
-                superseded.append((run_dir.name, simulation.supersede(run_dir)))
+                try:
+                    superseded.append((run_dir.name, simulation.supersede(run_dir)))
+                except simulation.RunBusy as exc:
+                    failed.append((run_dir.name, str(exc)))
+                    continue
                 payload = problem = None
+            elif stale:
+                stale_kept.append(run_dir.name)
             if problem and not allow_code_change:
                 failed.append((run_dir.name, problem))
                 continue
@@ -171,7 +189,7 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         bar.close()
     finally:
         cat.close()
-    return SweepReport(len(configs), skipped, len(todo), failed, records, superseded)
+    return SweepReport(len(configs), skipped, len(todo), failed, records, superseded, stale_kept)
 
 
 class _Bar:

@@ -1,3 +1,4 @@
+import sys
 """The benchmark's figures are consistent with each other (never a speed assertion)."""
 
 import pytest
@@ -228,3 +229,9 @@ def test_the_benchmarks_child_python_is_not_shadowed_by_a_source_folder(tmp_path
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert str(fake) not in out.stdout
+    # under the editable install the import hook alone already wins over the folder; -P keeps
+    # a regular install safe too (the folder never enters sys.path)
+    assert bench._child_python("-c", "x")[:2] == [sys.executable, "-P"]
+    probe = subprocess.run(bench._child_python("-c", "import sys; print(repr(sys.path[0]))"),
+                           capture_output=True, text=True, timeout=60)
+    assert probe.stdout.strip() not in ("''", repr(str(tmp_path)))

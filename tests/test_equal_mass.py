@@ -89,11 +89,14 @@ def test_a_complete_merger_reads_two_within_the_escaped_mass(cache_env, tmp_path
         result.run_dir / "checkpoint.hdf5")
     total = float(state.m.sum())
     assert total == pytest.approx(2.0 * m_target, rel=1e-12)
-    escaped = (total - final["m_lr_ratio"] * m_target) / m_target
-    assert -1e-12 <= escaped < 0.02                       # a merger: at most a few particles left
-    assert abs(final["m_lr_ratio"] - 2.0) <= escaped + 1e-12
-    assert final["shape_class"] == "bilobed" and final["m_lr_ratio"] >= 2.0 - remnants.BILOBED_MASS_TOLERANCE
-    assert 0.0 < final["waist_ratio"] <= 1.0
+    # the escaped mass counted independently of M_lr: the particles outside the largest remnant
+    n_body = int((state.body == 0).sum())
+    escaped_particles = state.n - final["n_lr"]
+    assert escaped_particles <= 3                          # a merger: at most a few left
+    assert final["m_lr_ratio"] == pytest.approx(2.0 - escaped_particles / n_body, abs=1e-12)
+    assert final["shape_class"] == "bilobed"
+    # and its two lobes show as a waist (measured 0.54-0.56 at 2000 and 4000 particles)
+    assert final["waist_ratio"] < 0.9
 
 
 def _ball(rng, n, radius, centre):

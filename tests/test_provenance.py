@@ -61,17 +61,42 @@ def test_the_version_is_written_once_and_the_build_names_its_revision():
 
 
 def test_labels_tell_revisions_and_uncommitted_changes_apart():
-    base = {"version": "1.0", "git_revision": "a" * 40, "git_dirty": False, "git_diff_sha256": ""}
+    base = {"version": "1.0", "git_revision": "a" * 40, "git_dirty": False, "git_diff_sha256": "",
+            "source_sha256": "1" * 16}
     assert provenance.revision_label(base) == "1.0+gaaaaaaaa"
     dirty = dict(base, git_dirty=True, git_diff_sha256="0123456789abcdef")
     assert provenance.revision_label(dirty) == "1.0+gaaaaaaaa.dirty01234567"
+
+
+def test_the_same_code_is_the_same_sources_whatever_git_says():
+    base = {"version": "1.0", "git_revision": "a" * 40, "git_dirty": False, "source_sha256": "1" * 16}
     assert provenance.same_code(base, dict(base))
-    assert not provenance.same_code(base, dict(base, git_revision="b" * 40))
-    assert not provenance.same_code(base, dirty)
-    assert not provenance.same_code(dirty, dict(dirty, git_diff_sha256="fedcba9876543210"))
+    # a commit of documentation moves the revision, not the sources: the same code
+    assert provenance.same_code(base, dict(base, git_revision="b" * 40, git_dirty=True))
+    # a tree without git still resumes its own runs
+    assert provenance.same_code(dict(base, git_revision="unknown"), dict(base, git_revision="unknown"))
+    assert not provenance.same_code(base, dict(base, source_sha256="2" * 16))
     assert not provenance.same_code(None, base)
-    unknown = dict(base, git_revision="unknown")
-    assert not provenance.same_code(unknown, unknown)        # nothing known is never "the same"
+    assert not provenance.same_code(dict(base, source_sha256=""), dict(base, source_sha256=""))
+
+
+def test_the_source_digest_covers_the_kernels_and_the_package_only(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("wbi", ROOT / "pyexp" / "_write_build_info.py")
+    wbi = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(wbi)
+    for name in ("fortran/a.f90", "pyexp/b.py", "meson.build", "README.md", "tests/test_c.py"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("x\n")
+    first = wbi.source_digest(tmp_path)
+    (tmp_path / "README.md").write_text("changed\n")
+    (tmp_path / "tests/test_c.py").write_text("changed\n")
+    assert wbi.source_digest(tmp_path) == first
+    (tmp_path / "fortran/a.f90").write_text("changed\n")
+    assert wbi.source_digest(tmp_path) != first
+    # the installed build's digest is that of this source tree
+    assert provenance.code_info()["source_sha256"] == wbi.source_digest(ROOT)
 
 
 @pytest.fixture(scope="module")
@@ -89,6 +114,8 @@ def test_every_output_records_the_code(done_run):
     assert record["code"] == here and record["code_revision"] == provenance.code_revision()
     row = Catalogue(ws / "catalog.sqlite").run(result.run_id)
     assert row["code_revision"] == provenance.code_revision()
+    assert row["code_source"] == here["source_sha256"] and len(here["source_sha256"]) == 16
+    assert row["setup_revision"] == cfg.SETUP_REVISION == record["setup_revision"]
     assert json.loads(row["code_build"])["flags"] == here["flags"]
     fmt, code = provenance.checkpoint_provenance(result.run_dir / "checkpoint.hdf5")
     assert fmt == provenance.CHECKPOINT_FORMAT and code == here
@@ -100,7 +127,8 @@ def test_every_output_records_the_code(done_run):
 
 def _pretend_written_by_another_revision(checkpoint):
     with h5py.File(checkpoint, "r+") as f:
-        code = dict(provenance.code_info(), git_revision="f" * 40, git_dirty=False, git_diff_sha256="")
+        code = dict(provenance.code_info(), git_revision="f" * 40, git_dirty=False, git_diff_sha256="",
+                    source_sha256="f" * 16)
         f["Checkpoint"].attrs["code_json"] = json.dumps(code)
     return code
 
@@ -144,17 +172,17 @@ def test_stale_runs_are_listed_and_recomputed_without_deleting_anything(cache_en
     # the run was made "by another revision"
     record_path = result.run_dir / "run.json"
     record = json.loads(record_path.read_text())
-    record["code"] = dict(record["code"], git_revision="e" * 40)
+    record["code"] = dict(record["code"], git_revision="e" * 40, source_sha256="e" * 16)
     record["code_revision"] = provenance.revision_label(record["code"])
     record_path.write_text(json.dumps(record))
     assert cli.main(["catalog", "rebuild", "--workspace", str(ws)]) == 0
     capsys.readouterr()
     assert cli.main(["catalog", "list", "--stale", "--workspace", str(ws)]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("1 runs made by another code revision") and result.run_id in out
+    assert out.startswith("1 runs made by other code") and result.run_id in out
     # a plain sweep leaves it alone; --recompute-stale moves it aside and computes it again
     report = sweep.sweep([conf], ws, workers=1, progress=False)
-    assert report.skipped == 1 and report.computed == 0
+    assert report.skipped == 1 and report.computed == 0 and report.stale_kept == [result.run_id]
     report = sweep.sweep([conf], ws, workers=1, progress=False, recompute_stale=True)
     assert report.computed == 1 and not report.failed
     ((rid, kept),) = report.superseded
@@ -164,7 +192,7 @@ def test_stale_runs_are_listed_and_recomputed_without_deleting_anything(cache_en
     fresh = json.loads(record_path.read_text())
     assert fresh["status"] == "done" and fresh["code"] == provenance.code_info()
     assert cli.main(["catalog", "list", "--stale", "--workspace", str(ws)]) == 0
-    assert capsys.readouterr().out.startswith("0 runs made by another code revision")
+    assert capsys.readouterr().out.startswith("0 runs made by other code")
     # the superseded directory is not taken for a run of the workspace
     assert cli.main(["catalog", "rebuild", "--workspace", str(ws)]) == 0
     assert len(Catalogue(ws / "catalog.sqlite").runs()) == 1
@@ -179,3 +207,22 @@ def test_a_sweep_reports_a_checkpoint_of_another_revision_without_computing_it(c
     ((rid, why),) = report.failed
     assert rid == first.run_id and "--allow-code-change" in why and report.computed == 0
     assert json.loads((first.run_dir / "run.json").read_text())["status"] == "interrupted"
+
+
+def test_recompute_stale_moves_aside_the_runs_of_an_older_setup(cache_env, tmp_path):
+    """A run made under another SETUP_REVISION has an id no configuration reaches any more;
+    --recompute-stale over its conditions moves it aside, so that no figure shows both."""
+    ws = tmp_path / "ws"
+    conf = cfg.from_dict(TINY)
+    old_revision = cfg.SETUP_REVISION
+    cfg.SETUP_REVISION = old_revision - 1
+    try:
+        old = simulation.run(conf, ws, progress=False, max_wall_seconds=0.0)
+    finally:
+        cfg.SETUP_REVISION = old_revision
+    assert old.run_id != cfg.run_id(conf)
+    assert simulation.current_run_id(old.run_dir) == cfg.run_id(conf)
+    report = sweep.sweep([conf], ws, workers=1, progress=False, recompute_stale=True)
+    assert [rid for rid, _ in report.superseded] == [old.run_id] and report.computed == 1
+    assert not old.run_dir.exists() and (ws / cfg.run_id(conf) / "run.json").exists()
+    assert [p.name.split(".")[0] for p in (ws / "superseded").iterdir()] == [old.run_id]

@@ -16,7 +16,7 @@ from pyexp import cli, config as cfg, lattice, simulation, snapshots, sph
 from pyexp.catalogue import Catalogue
 from pyexp.materials import basalt, softened
 
-# a tiny collision: 2 x ~150 particles, a few hundred steps
+# a tiny collision: 2 x 150 particles, a few hundred steps
 TINY = {"impact": {"n_total": 300, "v_imp": 200.0, "theta_imp": 15.0, "seed": 1},
         "output": {"t_end": 300.0, "snapshots": 3, "chunk_steps": 20, "outcome_times": [150.0]}}
 
@@ -134,7 +134,7 @@ def test_snapshots_are_self_describing_and_open_in_h5py(finished):
                 assert part[name].attrs["units"].split(" ")[0] == unit, name
                 assert part[name].shape[0] == f["Header"].attrs["NumPart_Total"][0]
             n = int(f["Header"].attrs["NumPart_Total"][0])
-            assert abs(n - 300) <= 12 and part["Coordinates"].shape == (n, 3)   # 2 x ~150 relaxed
+            assert n == 300 and part["Coordinates"].shape == (n, 3)   # 2 x 150, equal bodies
             params = json.loads(f["Parameters"].attrs["json"])
             assert params["info"]["config"]["run_id"] == result.run_id
             assert f["Code"].attrs["Version"]
