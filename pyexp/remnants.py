@@ -228,6 +228,22 @@ def friends_of_friends(x, linking_length, m=None):
 # --- Axis lengths ---------------------------------------------------------------------------
 
 
+def _inertia_about_centre(x, m, caller):
+    """(positions about the centre of mass, masses, total mass, inertia tensor of Eq. B.1),
+    after checking the inputs; ``caller`` names the function in the errors."""
+    pos = _positions(x)
+    if len(pos) == 0:
+        raise ValueError(f"{caller} needs at least one particle; got x with shape (0, 3)")
+    masses = _masses(m, len(pos))
+    total = float(masses.sum())
+    if not total > 0:
+        raise ValueError(f"{caller} needs a positive total mass; got sum(m) = {total!r} kg")
+    d = pos - masses @ pos / total
+    second_moment = (d * masses[:, None]).T @ d  # sum_k m_k d_k^a d_k^b
+    inertia = np.trace(second_moment) * np.eye(3) - second_moment  # Eq. (B.1)
+    return d, masses, total, inertia
+
+
 def axes(x, m):
     """Full axis lengths of the uniform ellipsoid with the same mass and inertia tensor.
 
@@ -258,18 +274,7 @@ def axes(x, m):
     (a, b, c) : tuple of float
         Full axis lengths in metres, a >= b >= c >= 0 (all 0 for a single particle).
     """
-    pos = _positions(x)
-    if len(pos) == 0:
-        raise ValueError("axes needs at least one particle; got x with shape (0, 3)")
-    masses = _masses(m, len(pos))
-    total = float(masses.sum())
-    if not total > 0:
-        raise ValueError(f"axes needs a positive total mass; got sum(m) = {total!r} kg")
-
-    centre_of_mass = masses @ pos / total
-    d = pos - centre_of_mass
-    second_moment = (d * masses[:, None]).T @ d  # sum_k m_k d_k^a d_k^b
-    inertia = np.trace(second_moment) * np.eye(3) - second_moment  # Eq. (B.1)
+    _, _, total, inertia = _inertia_about_centre(x, m, "axes")
     i3, i2, i1 = np.linalg.eigvalsh(inertia)  # ascending, so I1 >= I2 >= I3
     a2 = 10.0 * (i1 + i2 - i3) / total
     b2 = 10.0 * (i1 - i2 + i3) / total
@@ -307,17 +312,8 @@ def waist_ratio(x, m, h, bandwidth=WAIST_PROFILE_BANDWIDTH):
     bandwidth : float
         The profile's Gaussian width in units of h, default WAIST_PROFILE_BANDWIDTH.
     """
-    pos = _positions(x)
-    if len(pos) == 0:
-        raise ValueError("waist_ratio needs at least one particle; got x with shape (0, 3)")
-    masses = _masses(m, len(pos))
-    total = float(masses.sum())
-    if not total > 0:
-        raise ValueError(f"waist_ratio needs a positive total mass; got sum(m) = {total!r} kg")
+    d, masses, _, inertia = _inertia_about_centre(x, m, "waist_ratio")
     width = _positive_number(bandwidth, "bandwidth") * _positive_number(h, "h")
-    d = pos - masses @ pos / total
-    second_moment = (d * masses[:, None]).T @ d
-    inertia = np.trace(second_moment) * np.eye(3) - second_moment
     _, vectors = np.linalg.eigh(inertia)
     s = d @ vectors[:, 0]                       # smallest moment: the long axis
     grid = np.arange(s.min() - 3 * width, s.max() + 3 * width + 0.125 * width, 0.25 * width)

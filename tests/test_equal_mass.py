@@ -4,7 +4,6 @@ requested and the actual counts and M_target; a complete merger reads M_lr / M_t
 within what escaped."""
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -12,18 +11,6 @@ import pytest
 from pyexp import config as cfg, ic, remnants, simulation
 from pyexp.catalogue import Catalogue
 from pyexp.materials import basalt
-
-
-@pytest.fixture(scope="module")
-def cache_env(tmp_path_factory):
-    path = tmp_path_factory.mktemp("ic-cache")
-    old = os.environ.get("PYEXP_CACHE")
-    os.environ["PYEXP_CACHE"] = str(path)
-    yield path
-    if old is None:
-        os.environ.pop("PYEXP_CACHE", None)
-    else:
-        os.environ["PYEXP_CACHE"] = old
 
 
 def nominal(radius):

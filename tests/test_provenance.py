@@ -2,7 +2,6 @@
 refuse another revision's resume, stale runs listed and recomputed without losing anything."""
 
 import json
-import os
 import re
 import subprocess
 from pathlib import Path
@@ -17,18 +16,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 TINY = {"impact": {"n_total": 300, "v_imp": 200.0, "theta_imp": 15.0, "seed": 1},
         "output": {"t_end": 200.0, "snapshots": 2, "chunk_steps": 20}}
-
-
-@pytest.fixture(scope="module")
-def cache_env(tmp_path_factory):
-    path = tmp_path_factory.mktemp("ic-cache")
-    old = os.environ.get("PYEXP_CACHE")
-    os.environ["PYEXP_CACHE"] = str(path)
-    yield path
-    if old is None:
-        os.environ.pop("PYEXP_CACHE", None)
-    else:
-        os.environ["PYEXP_CACHE"] = old
 
 
 def _git(*args):

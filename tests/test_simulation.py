@@ -30,18 +30,6 @@ def tiny(**changes):
 
 
 @pytest.fixture(scope="module")
-def cache_env(tmp_path_factory):
-    path = tmp_path_factory.mktemp("ic-cache")
-    old = os.environ.get("PYEXP_CACHE")
-    os.environ["PYEXP_CACHE"] = str(path)
-    yield path
-    if old is None:
-        os.environ.pop("PYEXP_CACHE", None)
-    else:
-        os.environ["PYEXP_CACHE"] = old
-
-
-@pytest.fixture(scope="module")
 def finished(cache_env, tmp_path_factory):
     ws = tmp_path_factory.mktemp("ws")
     result = simulation.run(tiny(), ws, progress=False)
