@@ -83,17 +83,19 @@ MERGER_MASS_RATIO = 2.0
 
 #: Half-width of the band |M_lr / M_target - 2.0| <= tolerance counted as "= 2.0" for bilobed
 #: bodies (Table 1 asks M_lr = 2.0 M_target). The project's choice, not the paper's; measured
-#: with equal-mass bodies (analysis/merger_mass_loss.py, analysis/merger_mass_loss.csv; early
-#: stop and late phase as in the atlas): complete mergers lose 0 particles at 50 and 100 m/s
-#: (15 and 30 deg; 2000, 4000 and 8000 particles) and 0.004-0.005 M_target at 150 m/s, 15 deg
-#: (4 and 10 particles at 2000 and 4000). So 0.05, 2.5 % of both bodies, is ten times what the
-#: mergers measured lose and far above one particle's 1/n_body (5e-4 at 4000), at any
-#: resolution of the study; what it keeps out is physical loss, the 1.5-3 % of the mergers at
-#: 175-200 m/s (the first atlas: M_lr 1.93-1.97), which converges with resolution (the
-#: 200 m/s, 15 deg check: 1.895-1.907 from 2000 to 64 000 particles). Mass does not tell two
-#: lobes from one: 150 m/s, 15 deg keeps M_lr 1.996 as a single elongated lobe (waist_ratio
-#: 1.00), while the 50 m/s mergers read 0.53-0.56 and 100 m/s, 30 deg 0.69-0.71; the catalogue
-#: records waist_ratio beside the class, which stays Table 1's.
+#: with equal-mass bodies (analysis/merger_mass_loss.py -> analysis/merger_mass_loss.csv; early
+#: stop and late phase as in the atlas), 2 - M_lr / M_target of mergers at 2000 / 4000 / 8000
+#: particles: 0 / 0 / 0 at 50 and 100 m/s (15 and 30 deg); 0.004 / 0.005 / 0.0105 at 150 m/s,
+#: 15 deg; 0.026 / 0.034 at 175 m/s, 15 deg; 0.101 / 0.101 at 200 m/s, 15 deg. Slow mergers
+#: lose nothing at any resolution, and 0.05 (2.5 % of both bodies) is 100 particles of a body at
+#: 2000 and ten times what the 150 m/s merger loses at 8000. But near the band's edge the loss
+#: grows with N (175 m/s: 0.026 -> 0.034 from 2000 to 4000), so there the class is not
+#: converged at these resolutions: the mass test alone is resolution-dependent where the loss is
+#: physical. It also cannot tell two lobes from one: at 150 and 175 m/s, 15 deg the merged body
+#: is a single elongated lobe (waist_ratio 0.87-1.00, b/a 0.37-0.60) that Table 1's mass test
+#: calls bilobed, while the 50 m/s mergers read 0.53-0.56 and 100 m/s, 30 deg 0.69-0.71. The
+#: class stays Table 1's; the catalogue records waist_ratio beside it (a waist below ~0.8 is a
+#: second lobe: synthetic contact binaries 0.06-0.29, single bodies 0.89-1.0).
 BILOBED_MASS_TOLERANCE = 0.05
 
 #: Every value `classify` can return.
