@@ -511,7 +511,7 @@ def impact(v_imp: float, theta_deg: float, n_total: int, radius: float = 50e3,
     _check_positive_int("n_total", n_total, 4)
     _check_positive_int("seed", seed, 0)
     geometry_check = impact_geometry(v_imp, theta_deg, radius,
-                                     2.0 * 4.0 / 3.0 * math.pi * radius**3 * material.rho0)
+                                     2.0 * nominal_mass(radius, material))
     del geometry_check                          # bad conditions fail before any relaxation
     n_body = n_total // 2
     bodies = [settled_sphere(n_body, radius, material, 2 * seed + k, numerics, relaxation,

@@ -43,7 +43,7 @@ def test_the_version_is_written_once_and_the_build_names_its_revision():
     assert info["portable"] == ("-ffp-contract=off" in info["flags"])
     head = _git("rev-parse", "HEAD")
     if head is None:
-        pytest.skip("not a git checkout: the build records the revision as unknown")
+        pytest.skip("requires a git checkout: outside one the build records the revision as unknown")
     assert info["git_revision"] == head
 
 
