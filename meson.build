@@ -116,6 +116,10 @@ py.install_sources(
   'pyexp/sweep.py',
   'pyexp/observed.py',
   'pyexp/provenance.py',
+  'pyexp/schedule.py',
+  'pyexp/rundir.py',
+  'pyexp/early_stop.py',
+  'pyexp/late_phase.py',
   subdir : 'pyexp')
 
 # The derived observed-shape table travels with the package, so `pyexp plot compare`

@@ -23,7 +23,9 @@ __all__ = ["main"]
 
 
 def _workspace(args) -> Path:
-    return Path(args.workspace or os.environ.get("PYEXP_WORKSPACE", "runs"))
+    from .rundir import workspace_path
+
+    return workspace_path(args.workspace)
 
 
 def _threads(args):
@@ -87,7 +89,7 @@ def _pyexp_command() -> str:
 
 def cmd_demo(args) -> int:
     from . import config as cfg
-    from . import ic, plots, simulation
+    from . import ic, plots, rundir, simulation
 
     _threads(args)
     conf = cfg.apply_overrides(cfg.RunConfig(), {"impact.n_total": args.n or DEMO_N_TOTAL,
@@ -96,7 +98,7 @@ def cmd_demo(args) -> int:
     try:
         simulation.validate(conf)
         workspace = _workspace(args)
-        simulation._check_workspace(workspace)
+        rundir.check_workspace(workspace)
     except cfg.ConfigError as exc:
         return _fail_input(str(exc))
     imp = conf.impact
@@ -109,7 +111,7 @@ def cmd_demo(args) -> int:
     _print_result(result, workspace)
     if result.status != "done":
         return 1 if result.status == "failed" else 3
-    last = sorted((result.run_dir / "snapshots").glob("snap_*.hdf5"))[-1]
+    last = rundir.RunDirectory(result.run_dir).snapshots()[-1]
     png = result.run_dir / "largest_remnant.png"
     plots.remnant_figure(last, png, derived["m_target_kg"],
                          title=f"v_imp = {imp.v_imp:g} m/s, theta_imp = {imp.theta_imp:g} deg, "
@@ -227,7 +229,7 @@ def _config_from_args(args):
 
 def cmd_run(args) -> int:
     from . import config as cfg
-    from . import simulation
+    from . import rundir, simulation
 
     try:
         conf = _config_from_args(args)
@@ -235,7 +237,7 @@ def cmd_run(args) -> int:
             raise cfg.ConfigError(f"--threads {args.threads} must be >= 1")
         simulation.validate(conf)
         workspace = _workspace(args)
-        simulation._check_workspace(workspace)
+        rundir.check_workspace(workspace)
     except cfg.ConfigError as exc:
         return _fail_input(str(exc))
     try:
@@ -487,15 +489,15 @@ def cmd_observed(args) -> int:
 
 
 def _plot_run(args) -> int:
-    from . import plots, simulation
+    from . import plots, rundir
 
     if not args.run:
         return _fail_input(f"plot {args.kind} needs --run RUN_ID")
     try:
-        run_dir = simulation.find_run_dir(args.run, _workspace(args))
+        run_dir = rundir.find_run_dir(args.run, _workspace(args))
     except FileNotFoundError as exc:
         return _fail_input(str(exc))
-    snaps = sorted(p for p in (run_dir / "snapshots").glob("snap_*.hdf5") if ".tmp" not in p.name)
+    snaps = rundir.RunDirectory(run_dir).snapshots()
     if not snaps:
         return _fail_input(f"run {run_dir.name} has no snapshots")
     out = Path(args.out or (run_dir / f"{args.kind}_{args.color}_{args.axis}.png"))

@@ -92,8 +92,8 @@ from .materials import Material
 from .sph import Numerics
 from .state import DERIVED_FIELDS, ParticleState
 
-__all__ = ["write_snapshot", "write_checkpoint", "read_checkpoint", "read_snapshot_arrays",
-           "box_and_shift", "write_xdmf", "SNAPSHOT_UNITS_CGS", "STRESS_COMPONENTS"]
+__all__ = ["save_snapshot", "save_checkpoint", "is_temporary", "write_snapshot", "write_checkpoint",
+           "read_checkpoint", "read_snapshot_arrays", "box_and_shift", "write_xdmf", "SNAPSHOT_UNITS_CGS", "STRESS_COMPONENTS"]
 
 #: the snapshot's (and internal) units: SI, as SWIFT states units, in cgs
 SNAPSHOT_UNITS_CGS = {
@@ -516,6 +516,38 @@ def write_snapshot(path, state: ParticleState) -> None:
 def write_checkpoint(path, state: ParticleState) -> None:
     """Writes everything needed to continue ``state`` bit for bit."""
     _write(path, state, checkpoint=True)
+
+
+def _temporary(path: Path) -> Path:
+    """The name a file is written under before it is renamed to ``path``: ``NAME.tmp.hdf5``
+    (``is_temporary`` tells it apart; readers skip it)."""
+    return path.with_name(path.stem + ".tmp" + path.suffix)
+
+
+def is_temporary(path) -> bool:
+    """Whether ``path`` is a file still being written (or left by a killed writer)."""
+    return ".tmp" in Path(path).name
+
+
+def save_snapshot(path, state: ParticleState) -> Path:
+    """Writes the snapshot of ``state`` to ``path`` and its XDMF side file next to it, each
+    atomically (under a temporary name, then renamed): a run killed while writing never
+    leaves half a snapshot under the final name."""
+    path = Path(path)
+    tmp = _temporary(path)
+    write_snapshot(tmp, state)
+    os.replace(tmp, path)
+    write_xdmf(path, state.n, state.t)
+    return path
+
+
+def save_checkpoint(path, state: ParticleState) -> Path:
+    """Writes the checkpoint of ``state`` to ``path`` atomically."""
+    path = Path(path)
+    tmp = _temporary(path)
+    write_checkpoint(tmp, state)
+    os.replace(tmp, path)
+    return path
 
 
 def _scalar(value):

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from . import config as cfg
 from .catalogue import Catalogue, row_of_record
+from .rundir import check_workspace, done_record, workspace_path
 
 __all__ = ["grid", "sweep", "SweepReport"]
 
@@ -91,8 +92,6 @@ def _record_in_catalogue(cat: Catalogue, payload: dict) -> None:
 
 
 def _done_payload(run_dir: Path):
-    from .simulation import done_record  # noqa: PLC0415
-
     done = done_record(run_dir)
     if done is None:
         return None
@@ -121,8 +120,8 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     configs = list(configs)
     for conf in configs:
         simulation.validate(conf)
-    ws = simulation.workspace_path(workspace)
-    simulation._check_workspace(ws)
+    ws = workspace_path(workspace)
+    check_workspace(ws)
     cat = Catalogue(ws / "catalog.sqlite")
     records, failed, todo, skipped, superseded, stale_kept = [], [], [], 0, [], []
     try:

@@ -12,7 +12,8 @@ import h5py
 import numpy as np
 import pytest
 
-from pyexp import cli, config as cfg, lattice, simulation, snapshots, sph
+from pyexp import cli, config as cfg, early_stop, late_phase, lattice, simulation, snapshots, sph
+from pyexp.rundir import RunDirectory
 from pyexp.catalogue import Catalogue
 from pyexp.materials import basalt, softened
 
@@ -336,7 +337,7 @@ def test_a_second_process_cannot_run_the_same_configuration_at_once(finished, tm
     conf = tiny(**{"output.t_end": 301.0})
     run_dir = simulation.run_directory(conf, ws)
     run_dir.mkdir(parents=True)
-    holder = simulation._lock(run_dir)
+    holder = RunDirectory(run_dir).lock()
     try:
         with pytest.raises(simulation.RunBusy, match="being computed by another process"):
             simulation.run(conf, ws, progress=False)
@@ -361,7 +362,7 @@ def test_early_stop_when_the_window_is_steady():
     steady = [(1.5 + 0.1 / (k + 1) ** 3, 0.8, 0.6, "spherical") for k in range(10)]
     outcomes = _outcomes(steady)
     t = CHECKS[7]
-    reason = simulation.settled_reason(outcomes, t, ES, T_ACC, CHECKS, t_contact=100.0)
+    reason = early_stop.settled_reason(outcomes, t, ES, T_ACC, CHECKS, t_contact=100.0)
     assert reason is not None and reason.startswith("early stop at t =")
 
 
@@ -376,20 +377,20 @@ def test_no_early_stop_when_something_changed_inside_the_window(change, why):
     dm, dba, dca, cls = change
     values[5] = (1.5 + dm * 1.5, 0.8 + dba, 0.6 + dca, cls or "spherical")
     t = CHECKS[7]              # window = checks 4..7
-    assert simulation.settled_reason(_outcomes(values), t, ES, T_ACC, CHECKS, 100.0) is None, why
+    assert early_stop.settled_reason(_outcomes(values), t, ES, T_ACC, CHECKS, 100.0) is None, why
     # the same change before the window no longer matters
     values = [(1.5, 0.8, 0.6, "spherical")] * 10
     values[2] = (1.5 + dm * 1.5, 0.8 + dba, 0.6 + dca, cls or "spherical")
-    assert simulation.settled_reason(_outcomes(values), t, ES, T_ACC, CHECKS, 100.0) is not None
+    assert early_stop.settled_reason(_outcomes(values), t, ES, T_ACC, CHECKS, 100.0) is not None
 
 
 def test_no_early_stop_before_the_minimum_time_after_contact_or_with_missing_checks():
     values = [(1.5, 0.8, 0.6, "spherical")] * 10
     # 4 t_acc after contact < 5
-    assert simulation.settled_reason(_outcomes(values), CHECKS[3], ES, T_ACC, CHECKS, 100.0) is None
+    assert early_stop.settled_reason(_outcomes(values), CHECKS[3], ES, T_ACC, CHECKS, 100.0) is None
     missing = _outcomes(values)
     del missing[6]
-    assert simulation.settled_reason(missing, CHECKS[7], ES, T_ACC, CHECKS, 100.0) is None
+    assert early_stop.settled_reason(missing, CHECKS[7], ES, T_ACC, CHECKS, 100.0) is None
 
 
 @pytest.mark.parametrize("table, key, value, message", [
@@ -472,16 +473,16 @@ def test_late_phase_waits_while_a_big_second_remnant_is_bound():
     pair = lattice.two_spheres_in_contact(600, radius=50e3, jitter=0.1, seed=2)
     pair.x[pair.body == 1] += [60e3, 0.0, 0.0]        # apart: two remnants
     m_target = float(pair.m[pair.body == 0].sum())
-    ratio = simulation.bound_second_remnant(pair, m_target, 0.05)
+    ratio = late_phase.bound_second_remnant(pair, m_target, 0.05)
     assert ratio == pytest.approx(float(pair.m[pair.body == 1].sum()) / m_target)
     # receding faster than the mutual escape speed (~61 m/s at contact): unbound
     pair.v[pair.body == 1] = [200.0, 0.0, 0.0]
-    assert simulation.bound_second_remnant(pair, m_target, 0.05) is None
+    assert late_phase.bound_second_remnant(pair, m_target, 0.05) is None
     # a bound second remnant lighter than the limit does not hold the switch back
     pair.v[:] = 0.0
-    assert simulation.bound_second_remnant(pair, m_target, 1.5) is None
+    assert late_phase.bound_second_remnant(pair, m_target, 1.5) is None
     single = lattice.sphere(300, 50e3, jitter=0.1, seed=1)
-    assert simulation.bound_second_remnant(single, float(single.m.sum()), 0.05) is None
+    assert late_phase.bound_second_remnant(single, float(single.m.sum()), 0.05) is None
 
 
 def test_softening_keeps_the_pressure_of_compressed_rock():
@@ -490,7 +491,7 @@ def test_softening_keeps_the_pressure_of_compressed_rock():
     soft = softened(stiff, 0.01)
     rho = stiff.rho0 * np.array([1.0001, 1.001, 1.01, 0.999, 1.0])
     u = np.array([0.0, 1e3, 1e4, 0.0, 0.0])
-    new = simulation.pressure_preserving_density(rho, u, stiff, soft)
+    new = late_phase.pressure_preserving_density(rho, u, stiff, soft)
     p_stiff = tillotson(rho, u, stiff)[0]
     p_soft = tillotson(new, u, soft)[0]
     squeezed = p_stiff > 0
@@ -520,5 +521,5 @@ def test_softening_refuses_a_pressure_it_cannot_reach():
     # a "soft" material whose pressure cannot rise with density: the bracket never closes
     flat = dc_replace(softened(stiff, 0.01), bulk_a=1e-300, bulk_b=0.0)
     with pytest.raises(RuntimeError, match="not reached"):
-        simulation.pressure_preserving_density(np.array([1.01 * stiff.rho0]), np.array([0.0]),
+        late_phase.pressure_preserving_density(np.array([1.01 * stiff.rho0]), np.array([0.0]),
                                                stiff, flat)

@@ -1,0 +1,164 @@
+"""The workspace and its run directories: where a run's files are, how they are written.
+
+A workspace (``$PYEXP_WORKSPACE`` or ``./runs``, or any folder given) holds one directory per
+run id and the catalogue ``catalog.sqlite``. A run directory ``WORKSPACE/RUN_ID/`` is the
+source of truth of its run (the catalogue indexes it):
+
+    config.toml, config.json   the fully resolved configuration (json: with run id and version)
+    run.json                   status record: status, times, steps, wall time, error, the code
+    conserved.csv              the conserved-quantity log, one row per chunk (SI)
+    snapshots/snap_KKKK.hdf5   snapshots (SWIFT format) with their XDMF side files
+    checkpoint.hdf5            the state to continue from, bit for bit
+    outcomes.json              the outcome at each configured time
+    .lock                      held (flock) by the process computing the run
+
+Every file is written atomically (a temporary name, then a rename), so a run killed at any
+moment leaves each file either as it was or complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from .config import ConfigError
+from .snapshots import is_temporary
+
+__all__ = ["workspace_path", "check_workspace", "atomic_write_text", "RunBusy", "RunDirectory",
+           "find_run_dir", "done_record", "CONSERVED_COLUMNS", "CONSERVED_UNITS"]
+
+CONSERVED_COLUMNS = ("t", "steps", "dt", "mass", "px", "py", "pz", "lx", "ly", "lz", "kinetic",
+                     "internal", "elastic", "potential", "max_damage")
+CONSERVED_UNITS = ("s", "1", "s", "kg", "kg m/s", "kg m/s", "kg m/s", "kg m^2/s", "kg m^2/s",
+                   "kg m^2/s", "J", "J", "J", "J", "1")
+
+
+class RunBusy(RuntimeError):
+    """Another live process is running the same configuration."""
+
+
+def workspace_path(workspace=None) -> Path:
+    """The workspace folder: ``workspace``, else ``$PYEXP_WORKSPACE``, else ``./runs``."""
+    return Path(workspace or os.environ.get("PYEXP_WORKSPACE", "runs"))
+
+
+def check_workspace(workspace: Path) -> None:
+    """Creates ``workspace`` if needed and proves it writable; ConfigError (bad input) if not."""
+    workspace = Path(workspace)
+    try:
+        workspace.mkdir(parents=True, exist_ok=True)
+        probe = workspace / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"workspace {workspace} is not writable: {exc.strerror or exc}") from exc
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+class RunDirectory:
+    """The files of one run directory (``path``, named by the run id)."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.record_path = self.path / "run.json"
+        self.outcomes_path = self.path / "outcomes.json"
+        self.conserved_path = self.path / "conserved.csv"
+        self.checkpoint_path = self.path / "checkpoint.hdf5"
+        self.snapshot_dir = self.path / "snapshots"
+
+    @property
+    def run_id(self) -> str:
+        return self.path.name
+
+    def create(self) -> None:
+        self.snapshot_dir.mkdir(parents=True, exist_ok=True)
+
+    def lock(self):
+        """An exclusive lock on the run directory, held until the returned handle is closed
+        (released when the process dies, even by kill -9). RunBusy if another process holds it."""
+        import fcntl  # noqa: PLC0415
+
+        handle = (self.path / ".lock").open("a+")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as exc:
+            handle.close()
+            raise RunBusy(f"run {self.run_id} is being computed by another process right now "
+                          f"(lock {self.path / '.lock'})") from exc
+        return handle
+
+    # -- run.json and outcomes.json ------------------------------------------------------------
+    def read_record(self) -> dict:
+        """run.json ({} when there is none yet)."""
+        return json.loads(self.record_path.read_text()) if self.record_path.exists() else {}
+
+    def write_record(self, record: dict) -> None:
+        atomic_write_text(self.record_path, json.dumps(record, indent=1))
+
+    def read_outcomes(self) -> list:
+        return json.loads(self.outcomes_path.read_text()) if self.outcomes_path.exists() else []
+
+    def write_outcomes(self, outcomes: list) -> None:
+        atomic_write_text(self.outcomes_path, json.dumps(outcomes, indent=1))
+
+    def write_config(self, toml_text: str, resolved: dict) -> None:
+        atomic_write_text(self.path / "config.toml", toml_text)
+        atomic_write_text(self.path / "config.json", json.dumps(resolved, indent=1))
+
+    def read_config(self) -> dict:
+        return json.loads((self.path / "config.json").read_text())
+
+    # -- snapshots -------------------------------------------------------------------------------
+    def snapshot_path(self, k: int) -> Path:
+        return self.snapshot_dir / f"snap_{k:04d}.hdf5"
+
+    def snapshots(self) -> list:
+        """The complete snapshots, in order (files still being written are left out)."""
+        return sorted(p for p in self.snapshot_dir.glob("snap_*.hdf5") if not is_temporary(p))
+
+    # -- conserved.csv ---------------------------------------------------------------------------
+    def start_conserved(self) -> None:
+        atomic_write_text(self.conserved_path, "# units: " + ", ".join(CONSERVED_UNITS) + "\n"
+                          + ",".join(CONSERVED_COLUMNS) + "\n")
+
+    def append_conserved(self, row) -> None:
+        with self.conserved_path.open("a") as f:
+            f.write(",".join(repr(float(v)) for v in row) + "\n")
+
+    def truncate_conserved(self, t_max: float) -> None:
+        """Drops log rows written after the checkpoint being resumed from (a killed run's tail)."""
+        if not self.conserved_path.exists():
+            return
+        lines = self.conserved_path.read_text().splitlines(keepends=True)
+        keep = [ln for ln in lines if ln.startswith(("#", "t,")) or float(ln.split(",")[0]) <= t_max]
+        atomic_write_text(self.conserved_path, "".join(keep))
+
+
+def done_record(run_dir: Path):
+    """(run.json record, outcomes) of a run directory whose run is done, else None."""
+    rd = RunDirectory(run_dir)
+    if not rd.record_path.exists():
+        return None
+    record = rd.read_record()
+    if record.get("status") != "done":
+        return None
+    return record, rd.read_outcomes()
+
+
+def find_run_dir(run, workspace=None) -> Path:
+    """The directory of run id ``run`` (or a unique prefix of one) in the workspace."""
+    ws = workspace_path(workspace)
+    exact = ws / run
+    if (exact / "run.json").exists():
+        return exact
+    matches = [p.parent for p in ws.glob(f"{run}*/run.json")] if run else []
+    if len(matches) != 1:
+        raise FileNotFoundError(f"no run {run!r} in {ws}" if not matches else
+                                f"run id prefix {run!r} is ambiguous in {ws}")
+    return matches[0]
