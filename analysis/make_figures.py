@@ -6,16 +6,16 @@
 Writes: map.png (M_lr/M_target, b/a, c/a and shape class over (v_imp, theta_imp)), compare.png
 (simulated against observed shapes and lightcurve bounds), resolution_V_T.png for every impact
 condition that was run at more than one N, and observed_stats.txt. Each is also available alone
-through `pyexp plot ...` and `pyexp observed stats`.
+through `pyexp plot ...` and `pyexp observed stats`; this script calls the same library
+functions (pyexp.catalogue, pyexp.observed, pyexp.plots).
 """
 
 import argparse
-import contextlib
-import io
 from collections import defaultdict
 from pathlib import Path
 
-from pyexp import cli
+from pyexp import ic, observed, plots
+from pyexp.catalogue import Catalogue
 
 
 def main():
@@ -23,33 +23,37 @@ def main():
     parser.add_argument("--workspace", default="runs")
     parser.add_argument("--out", help="output folder (default WORKSPACE/figures)")
     parser.add_argument("--where", help="SQL condition on the runs table")
+    parser.add_argument("--shapes", help="observed-shape table (default: as pyexp plot compare)")
+    parser.add_argument("--lcdb", default=str(observed.DEFAULT_LCDB), help="LCDB F-D basic table (CSV)")
     parser.add_argument("--pdf", action="store_true")
     args = parser.parse_args()
     out = Path(args.out or Path(args.workspace) / "figures")
     out.mkdir(parents=True, exist_ok=True)
-    common = ["--workspace", args.workspace] + (["--pdf"] if args.pdf else [])
-    where = ["--where", args.where] if args.where else []
-    cli.main(["plot", "map", *common, *where, "--out", str(out / "map.png")])
-    cli.main(["plot", "compare", *common, *where, "--out", str(out / "compare.png")])
-    from pyexp.catalogue import Catalogue
+    catalogue = Catalogue(Path(args.workspace) / "catalog.sqlite")
+    try:
+        rows = catalogue.final_rows(args.where)
+    finally:
+        catalogue.close()
+    if not rows:
+        raise SystemExit(f"no runs selected in {args.workspace}")
+    v_esc = ic.two_body_derived(rows[0]["radius"] or 50e3)["v_esc_m_s"]
+    plots.outcome_maps(rows, out / "map.png", v_esc, pdf=args.pdf)
 
-    cat = Catalogue(Path(args.workspace) / "catalog.sqlite")
-    sql = "SELECT v_imp, theta_imp, n_particles FROM runs WHERE status = 'done'"
-    if args.where:
-        sql += f" AND ({args.where})"
-    by_condition = defaultdict(set)
-    for r in cat.query(sql):
-        by_condition[(r["v_imp"], r["theta_imp"])].add(r["n_particles"])
-    cat.close()
-    for (v, t), ns in sorted(by_condition.items()):
-        if len(ns) > 1:
-            cond = f"v_imp = {v} AND theta_imp = {t}" + (f" AND ({args.where})" if args.where else "")
-            cli.main(["plot", "resolution", *common, "--where", cond,
-                      "--out", str(out / f"resolution_{v:g}_{t:g}.png")])
-    buffer = io.StringIO()
-    with contextlib.redirect_stdout(buffer):
-        cli.main(["observed", "stats"])
-    (out / "observed_stats.txt").write_text(buffer.getvalue())
+    shape_rows = observed.read_shapes_table(observed.shapes_table(args.shapes))
+    lcdb = Path(args.lcdb) if Path(args.lcdb).exists() else None
+    stats = observed.shape_statistics(
+        shape_rows, fallback_diameters=observed.lcdb_diameters(lcdb) if lcdb else None)
+    lightcurves = observed.lightcurve_constraints(lcdb) if lcdb else []
+    plots.comparison_figure(rows, stats, lightcurves, out / "compare.png", pdf=args.pdf)
+
+    by_condition = defaultdict(list)
+    for r in rows:
+        by_condition[(r["v_imp"], r["theta_imp"])].append(r)
+    for (v, t), group in sorted(by_condition.items()):
+        if len({r["n_particles"] for r in group if r["status"] == "done"}) > 1:
+            plots.resolution_figure(group, out / f"resolution_{v:g}_{t:g}.png", pdf=args.pdf)
+    (out / "observed_stats.txt").write_text(
+        observed.format_summary(observed.summary(shape_rows, lcdb)) + "\n")
     print(f"figures in {out.resolve()}")
 
 

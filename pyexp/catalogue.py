@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sqlite3
 import math
 from pathlib import Path
 
@@ -137,6 +138,37 @@ class Catalogue:
             " LEFT JOIN outcomes o ON o.run_id = r.run_id"
             " AND o.t = (SELECT MAX(t) FROM outcomes WHERE run_id = r.run_id)"
             " ORDER BY r.v_imp, r.theta_imp, r.n_particles, r.seed")
+
+    def final_rows(self, where: str | None = None, **equal) -> list:
+        """The ``final_table`` rows of the runs that satisfy the SQL condition ``where`` on the
+        runs table and have the column values ``equal`` (None: any value); ValueError naming a
+        bad condition or column."""
+        unknown = set(equal) - set(RUN_COLUMNS)
+        if unknown:
+            raise ValueError(f"unknown catalogue columns: {', '.join(sorted(unknown))}")
+        conditions = [f"({where})"] if where else []
+        params = []
+        for column, value in equal.items():
+            if value is not None:
+                conditions.append(f"{column} = ?")
+                params.append(value)
+        rows = self.final_table()
+        if not conditions:
+            return rows
+        try:
+            keep = {r["run_id"] for r in self.query(
+                "SELECT run_id FROM runs WHERE " + " AND ".join(conditions), params)}
+        except sqlite3.Error as exc:
+            raise ValueError(f"bad --where: {exc}") from exc
+        return [r for r in rows if r["run_id"] in keep]
+
+    def find_run(self, run: str) -> dict | None:
+        """The row of run id ``run``, or of the one run whose id starts with it, else None."""
+        row = self.run(run)
+        if row is None:
+            matches = self.query("SELECT run_id FROM runs WHERE run_id LIKE ?", [run + "%"])
+            row = self.run(matches[0]["run_id"]) if len(matches) == 1 else None
+        return row
 
     def export(self, path, rows=None) -> int:
         """Writes rows (default: ``final_table``) as CSV or JSON by the file's suffix."""

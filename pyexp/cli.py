@@ -3,12 +3,18 @@
     pyexp run [CONFIG.toml] [--v-imp V --theta T --n N --t-end T --seed S --friction-angle F]
               [--set section.key=value ...] [--workspace DIR] [--threads K] [--quiet]
     pyexp catalog list | show RUN | query "SQL" | export FILE.csv|FILE.json | rebuild
+    pyexp sweep [--v-imp V1,V2 --theta T1,T2 --n N1,N2 ...] [--engine local|dask] [--workers K]
     pyexp analyse RUN            recompute a run's outcomes from its snapshots
+    pyexp plot map | compare | resolution | snapshot | sequence [...]
+    pyexp observed build | stats
     pyexp demo | verify | bench
 
 Exit status: 0 success; 1 a run failed (or a verification problem missed its bound); 2 bad input
 (nothing computed, the catalogue untouched); 3 a run was interrupted (checkpointed; run the same
-command again to resume). The sweep, plot and observed sub-commands arrive with their issues.
+command again to resume).
+
+Each command is argument parsing and one call into the library (pyexp.simulation, sweep,
+catalogue, observed, plots, verification, bench); what it prints is the library's result.
 """
 
 from __future__ import annotations
@@ -20,6 +26,10 @@ import sys
 from pathlib import Path
 
 __all__ = ["main"]
+
+#: pyexp.observed.DEFAULT_LCDB (spelled out so that `pyexp --help` imports nothing heavy;
+#: tests/test_layers.py checks they agree)
+_DEFAULT_LCDB = Path("..") / "shared" / "data" / "asteroid-shapes" / "lcdb" / "lcdb_fd_basic_2020Mar25.csv"
 
 
 def _workspace(args) -> Path:
@@ -318,12 +328,9 @@ def cmd_catalog(args) -> int:
         elif args.action == "show":
             if not args.arg:
                 return _fail_input("catalog show needs a run id")
-            row = cat.run(args.arg)
+            row = cat.find_run(args.arg)
             if row is None:
-                matches = cat.query("SELECT run_id FROM runs WHERE run_id LIKE ?", [args.arg + "%"])
-                if len(matches) != 1:
-                    return _fail_input(f"no run {args.arg!r} in the catalogue")
-                row = cat.run(matches[0]["run_id"])
+                return _fail_input(f"no run {args.arg!r} in the catalogue")
             row = {k: v for k, v in row.items() if k != "config_json"}
             print(json.dumps({"run": row, "outcomes": cat.outcomes(row["run_id"])}, indent=1))
         elif args.action == "query":
@@ -391,49 +398,30 @@ def cmd_sweep(args) -> int:
     return 1 if report.failed else 0
 
 
-DEFAULT_SHAPES = Path("..") / "shared" / "data" / "asteroid-shapes"   # from the project folder
-LOCAL_SHAPES_TABLE = Path("catalog") / "observed_shapes.csv"           # from the project folder
+def _shapes_rows(given: str | None):
+    """The rows of the observed-shape table (``observed.shapes_table``), or None after saying
+    why there are none; the table used is named on stderr, since which one wins depends on
+    the folder."""
+    from . import observed
 
-
-def _shapes_table(given: str | None):
-    """The observed-shape table: the one given; else the project's catalog/observed_shapes.csv
-    when run from the project folder (a table just rebuilt there wins); else the copy
-    installed with the package. The installed copy is returned as an importlib.resources
-    object (it has is_file, open and read_bytes like a Path), because under an editable
-    install it need not be a plain file on disk."""
-    if given:
-        return Path(given)
-    if LOCAL_SHAPES_TABLE.is_file():
-        return LOCAL_SHAPES_TABLE
-    from importlib import resources
-
-    return resources.files("pyexp").joinpath("data", "observed_shapes.csv")
-
-
-def _read_shapes_table(given: str | None):
-    """The rows of the observed-shape table, or None after saying why there are none; the
-    table used is named on stderr, since which one wins depends on the folder."""
-    import csv
-
-    table = _shapes_table(given)
-    if not table.is_file():
-        _fail_input(f"no observed-shape table {table} (pass --shapes; in the project folder "
-                    f"`pyexp observed build` writes it; otherwise reinstall pyexp)")
+    table = observed.shapes_table(given)
+    try:
+        rows = observed.read_shapes_table(table)
+    except FileNotFoundError as exc:
+        _fail_input(str(exc))
         return None
     print(f"pyexp: observed-shape table {table}", file=sys.stderr)
-    with table.open("r", newline="") as handle:
-        return list(csv.DictReader(handle))
+    return rows
 
 
 def _lcdb_or_note(given: str, shape_rows) -> Path | None:
-    """The LCDB table if it is there; else None, after saying what the output leaves out:
-    the models that carry no size of their own (unscaled convex models) take it from the
-    LCDB, so without it they drop out of the D > min-diameter statistics."""
+    """The LCDB table if it is there; else None, after saying what the output leaves out."""
+    from . import observed
+
     lcdb = Path(given)
     if lcdb.exists():
         return lcdb
-    unsized = sorted({f"{r.get('number', '?')} {r.get('name', '?')}" for r in shape_rows
-                      if r.get("diameter_km") in ("", None)})
+    unsized = observed.unsized_models(shape_rows)
     print(f"pyexp: note: no LCDB table at {lcdb} (--lcdb): the lightcurve constraints are "
           f"left out, and so are the models without a size of their own"
           + (f" ({', '.join(unsized)})" if unsized else ""), file=sys.stderr)
@@ -441,32 +429,13 @@ def _lcdb_or_note(given: str, shape_rows) -> Path | None:
 
 
 def _observed_stats(args) -> int:
-    import numpy as np
-
     from . import observed
 
-    rows = _read_shapes_table(args.shapes)
+    rows = _shapes_rows(args.shapes)
     if rows is None:
         return 2
     lcdb = _lcdb_or_note(args.lcdb, rows)
-    sizes = observed.lcdb_diameters(lcdb) if lcdb else None
-    for method in ("inertia", "caliper"):
-        st = observed.shape_statistics(rows, method, args.min_diameter, sizes)
-        q = lambda v: ", ".join(f"{x:.2f}" for x in np.percentile(v, [10, 25, 50, 75, 90]))  # noqa: E731
-        if not st["count"]:            # a table may hold one method only
-            print(f"{method}: no models with D > {args.min_diameter:g} km")
-            continue
-        print(f"{method}: {st['count']} asteroids with D > {args.min_diameter:g} km; fraction with "
-              f"c/a < 0.6: {st['fraction_c_a_below_0_6']:.2f}")
-        print(f"  b/a percentiles 10/25/50/75/90: {q(st['b_a'])}")
-        print(f"  c/a percentiles 10/25/50/75/90: {q(st['c_a'])}")
-    if lcdb:
-        lc = observed.lightcurve_constraints(lcdb, args.min_diameter)
-        bounds = np.array([r["b_a_max"] for r in lc])
-        print(f"lightcurves (LCDB): {len(lc)} main-belt asteroids with D > {args.min_diameter:g} km; "
-              f"b/a <= 10^(-0.4 A_max): median bound {np.median(bounds):.2f}, "
-              f"fraction with bound < 0.8: {np.mean(bounds < 0.8):.2f} "
-              "(equator-on assumption; high phase angles exaggerate amplitudes)")
+    print(observed.format_summary(observed.summary(rows, lcdb, args.min_diameter)))
     return 0
 
 
@@ -475,7 +444,7 @@ def cmd_observed(args) -> int:
 
     if args.action == "stats":
         return _observed_stats(args)
-    folder = Path(args.source) if args.source else DEFAULT_SHAPES
+    folder = Path(args.source) if args.source else observed.DEFAULT_SHAPES_FOLDER
     if not (folder / "manifest.csv").exists():
         return _fail_input(f"no manifest.csv in {folder} (give --from DIR: a folder of DAMIT "
                            "text models with a manifest)")
@@ -515,53 +484,20 @@ def _plot_run(args) -> int:
     return 0
 
 
-def cmd_plot(args) -> int:
-    import sqlite3
-
+def _plot_catalogue(args, rows, out) -> int:
     from . import ic, observed, plots
-    from .catalogue import Catalogue
 
-    if args.kind in ("snapshot", "sequence"):
-        return _plot_run(args)
-
-    path = _workspace(args) / "catalog.sqlite"
-    if not path.exists():
-        return _fail_input(f"no catalogue at {path}")
-    conditions = [f"({args.where})"] if args.where else []
-    for column, value in (("n_particles", args.n), ("friction_angle", args.friction_angle),
-                          ("seed", args.seed)):
-        if value is not None:
-            conditions.append(f"{column} = {value!r}")
-    where = " AND ".join(conditions)
-    cat = Catalogue(path)
-    try:
-        rows = cat.final_table()
-        if where:
-            try:
-                keep = {r["run_id"] for r in cat.query(f"SELECT run_id FROM runs WHERE {where}")}
-            except sqlite3.Error as exc:
-                return _fail_input(f"bad --where: {exc}")
-            rows = [r for r in rows if r["run_id"] in keep]
-    finally:
-        cat.close()
-    if not rows:
-        return _fail_input("no runs selected")
-    radius = rows[0]["radius"] or 50e3
-    v_esc = ic.two_body_derived(radius)["v_esc_m_s"]
-    out = Path(args.out or (_workspace(args) / f"{args.kind}.png"))
     if args.kind == "map":
+        v_esc = ic.two_body_derived(rows[0]["radius"] or 50e3)["v_esc_m_s"]
         plots.outcome_maps(rows, out, v_esc, pdf=args.pdf)
     elif args.kind == "resolution":
         conditions = {(r["v_imp"], r["theta_imp"]) for r in rows}
         if len(conditions) != 1:
             return _fail_input(f"plot resolution needs runs of one impact condition (use --where); "
                                f"the selection has {len(conditions)}")
-        try:
-            plots.resolution_figure(rows, out, pdf=args.pdf)
-        except ValueError as exc:
-            return _fail_input(str(exc))
+        plots.resolution_figure(rows, out, pdf=args.pdf)
     else:
-        table = _read_shapes_table(args.shapes)
+        table = _shapes_rows(args.shapes)
         if table is None:
             return 2
         lcdb = _lcdb_or_note(args.lcdb, table)
@@ -571,6 +507,30 @@ def cmd_plot(args) -> int:
         plots.comparison_figure(rows, stats, lc, out, pdf=args.pdf)
     print(f"figure written to {out.resolve()}")
     return 0
+
+
+def cmd_plot(args) -> int:
+    from .catalogue import Catalogue
+
+    if args.kind in ("snapshot", "sequence"):
+        return _plot_run(args)
+    path = _workspace(args) / "catalog.sqlite"
+    if not path.exists():
+        return _fail_input(f"no catalogue at {path}")
+    cat = Catalogue(path)
+    try:
+        rows = cat.final_rows(args.where, n_particles=args.n, friction_angle=args.friction_angle,
+                              seed=args.seed)
+    except ValueError as exc:
+        return _fail_input(str(exc))
+    finally:
+        cat.close()
+    if not rows:
+        return _fail_input("no runs selected")
+    try:
+        return _plot_catalogue(args, rows, Path(args.out or (_workspace(args) / f"{args.kind}.png")))
+    except ValueError as exc:
+        return _fail_input(str(exc))
 
 
 def cmd_analyse(args) -> int:
@@ -586,10 +546,7 @@ def cmd_analyse(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pyexp", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_demo(sub) -> None:
     p = sub.add_parser("demo", help="the main job: one collision end to end (200 m/s, 15 deg)")
     p.add_argument("--workspace", help="output folder (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--threads", type=int, help="OpenMP threads (default: OMP_NUM_THREADS)")
@@ -598,6 +555,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
 
+
+def _add_verify(sub) -> None:
     p = sub.add_parser("verify", help="physics verification problems with a report",
                        description="Runs the physics verification problems, every one or those "
                                    "named with --only,\nand writes a report with figures.",
@@ -611,6 +570,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, help="OpenMP threads (default: OMP_NUM_THREADS)")
     p.set_defaults(func=cmd_verify)
 
+
+def _add_run(sub) -> None:
     p = sub.add_parser("run", help="run (or resume) one collision")
     p.add_argument("config", nargs="?", help="TOML configuration file (default: the built-in one)")
     p.add_argument("--v-imp", dest="v_imp", type=float, help="impact velocity (m/s)")
@@ -634,6 +595,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="resume a checkpoint written by another code revision (recorded in run.json)")
     p.set_defaults(func=cmd_run)
 
+
+def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="a grid of collisions (local process pool or Dask)")
     p.add_argument("config", nargs="?", help="TOML configuration of everything not swept")
     p.add_argument("--v-imp", dest="v_imps", help="impact velocities (m/s), comma-separated")
@@ -658,6 +621,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="resume checkpoints written by another code revision")
     p.set_defaults(func=cmd_sweep)
 
+
+def _add_catalog(sub) -> None:
     p = sub.add_parser("catalog", help="the catalogue of runs")
     p.add_argument("action", choices=["list", "show", "query", "export", "rebuild"])
     p.add_argument("arg", nargs="?", help="run id (show), SQL (query) or file (export)")
@@ -666,6 +631,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="list: only the runs made by another code revision than the installed one")
     p.set_defaults(func=cmd_catalog)
 
+
+def _add_plot(sub) -> None:
     p = sub.add_parser("plot", help="figures from the catalogue")
     p.add_argument("kind", choices=["map", "compare", "resolution", "snapshot", "sequence"],
                    help="map: outcomes over (v_imp, theta); compare: with observed shapes; "
@@ -684,16 +651,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shapes", help="observed-shape table (default catalog/observed_shapes.csv "
                                     "if run from the project folder, else the copy installed "
                                     "with pyexp)")
-    p.add_argument("--lcdb", default="../shared/data/asteroid-shapes/lcdb/lcdb_fd_basic_2020Mar25.csv",
+    p.add_argument("--lcdb", default=str(_DEFAULT_LCDB),
                    help="LCDB F-D basic table (CSV)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.set_defaults(func=cmd_plot)
 
+
+def _add_observed(sub) -> None:
     p = sub.add_parser("observed", help="measure observed asteroid shape models (DAMIT text format)")
     p.add_argument("action", choices=["build", "stats"],
                    help="build: write the derived table; stats: statistics of it and of the LCDB")
     p.add_argument("--shapes", help="table (stats; default as for plot compare)")
-    p.add_argument("--lcdb", default="../shared/data/asteroid-shapes/lcdb/lcdb_fd_basic_2020Mar25.csv",
+    p.add_argument("--lcdb", default=str(_DEFAULT_LCDB),
                    help="LCDB F-D basic table as CSV (stats)")
     p.add_argument("--min-diameter", dest="min_diameter", type=float, default=80.0,
                    help="smallest diameter counted, km (stats; default 80)")
@@ -704,11 +673,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "the editable install of `make setup` reads this very file)")
     p.set_defaults(func=cmd_observed)
 
+
+def _add_analyse(sub) -> None:
     p = sub.add_parser("analyse", help="recompute a run's outcomes from its snapshots")
     p.add_argument("run", help="run id (or a unique prefix)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.set_defaults(func=cmd_analyse)
 
+
+def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="throughput figures of the kernels")
     p.add_argument("--n", type=int, action="append", help="particles (repeatable; default 2e4 and 1e5)")
     p.add_argument("--threads", type=int, action="append", help="threads (repeatable; default 1 and 2)")
@@ -725,6 +698,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pairs", type=int, default=4,
                    help="pairs of blocks for --efficiency (default 4)")
     p.set_defaults(func=cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pyexp", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_demo, _add_verify, _add_run, _add_sweep, _add_catalog, _add_plot,
+                _add_observed, _add_analyse, _add_bench):
+        add(sub)
     return parser
 
 

@@ -28,7 +28,9 @@ import numpy as np
 from . import remnants
 
 __all__ = ["ShapeModel", "read_damit", "polyhedron_moments", "inertia_axes", "measure",
-           "read_folder", "MeshError"]
+           "read_folder", "MeshError", "build_table", "lightcurve_constraints", "lcdb_diameters",
+           "shape_statistics", "shapes_table", "read_shapes_table", "unsized_models", "summary",
+           "format_summary"]
 
 
 class MeshError(ValueError):
@@ -267,3 +269,90 @@ def shape_statistics(rows, method="inertia", min_diameter_km: float = 80.0,
     c = np.array(c_a)
     return {"count": len(names), "fraction_c_a_below_0_6": float(np.mean(c < 0.6)) if len(c) else math.nan,
             "b_a": b_a, "c_a": c_a, "names": names, "method": method}
+
+
+#: the derived observed-shape table in the project folder (``pyexp observed build`` writes it)
+LOCAL_SHAPES_TABLE = Path("catalog") / "observed_shapes.csv"
+#: the DAMIT models the table is built from, seen from the project folder
+DEFAULT_SHAPES_FOLDER = Path("..") / "shared" / "data" / "asteroid-shapes"
+#: the LCDB F-D basic table (CSV), seen from the project folder
+DEFAULT_LCDB = DEFAULT_SHAPES_FOLDER / "lcdb" / "lcdb_fd_basic_2020Mar25.csv"
+
+
+def shapes_table(given=None):
+    """Where the observed-shape table is: ``given``; else the project's
+    catalog/observed_shapes.csv when the working folder is the project folder (a table just
+    rebuilt there wins); else the copy installed with the package. The installed copy is an
+    importlib.resources object (it has is_file, open and read_bytes like a Path), because under
+    an editable install it need not be a plain file on disk."""
+    if given:
+        return Path(given)
+    if LOCAL_SHAPES_TABLE.is_file():
+        return LOCAL_SHAPES_TABLE
+    from importlib import resources  # noqa: PLC0415
+
+    return resources.files("pyexp").joinpath("data", "observed_shapes.csv")
+
+
+def read_shapes_table(table) -> list:
+    """The rows of an observed-shape table (``shapes_table``); FileNotFoundError naming it and
+    how to make it when it is not there."""
+    if not table.is_file():
+        raise FileNotFoundError(f"no observed-shape table {table} (pass --shapes; in the project "
+                                "folder `pyexp observed build` writes it; otherwise reinstall pyexp)")
+    with table.open("r", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def unsized_models(rows) -> list:
+    """'NUMBER NAME' of the models without a size of their own (unscaled convex models): they
+    take it from the LCDB, so without the LCDB they drop out of the statistics by diameter."""
+    return sorted({f"{r.get('number', '?')} {r.get('name', '?')}" for r in rows
+                   if r.get("diameter_km") in ("", None)})
+
+
+def summary(rows, lcdb=None, min_diameter_km: float = 80.0) -> dict:
+    """What ``pyexp observed stats`` reports: per axis method (``inertia``, ``caliper``), the
+    count of models with D > min_diameter_km, the fraction with c/a < 0.6 and the 10/25/50/75/90
+    percentiles of b/a and c/a (None where a method has no models); with an LCDB table, the
+    lightcurve bounds on b/a (count, median bound, fraction of bounds below 0.8)."""
+    sizes = lcdb_diameters(lcdb) if lcdb else None
+    out = {"min_diameter_km": min_diameter_km, "methods": {}, "lightcurves": None}
+    for method in ("inertia", "caliper"):
+        st = shape_statistics(rows, method, min_diameter_km, sizes)
+        if not st["count"]:
+            out["methods"][method] = None
+            continue
+        pct = [10, 25, 50, 75, 90]
+        out["methods"][method] = {
+            "count": st["count"], "fraction_c_a_below_0_6": st["fraction_c_a_below_0_6"],
+            "percentiles": pct, "b_a_percentiles": np.percentile(st["b_a"], pct).tolist(),
+            "c_a_percentiles": np.percentile(st["c_a"], pct).tolist()}
+    if lcdb:
+        bounds = np.array([r["b_a_max"] for r in lightcurve_constraints(lcdb, min_diameter_km)])
+        out["lightcurves"] = {"count": len(bounds),
+                              "median_b_a_bound": float(np.median(bounds)) if len(bounds) else math.nan,
+                              "fraction_bound_below_0_8": float(np.mean(bounds < 0.8)) if len(bounds) else math.nan}
+    return out
+
+
+def format_summary(report: dict) -> str:
+    """``summary``'s report as the text ``pyexp observed stats`` prints."""
+    d = f"D > {report['min_diameter_km']:g} km"
+    lines = []
+    for method, st in report["methods"].items():
+        if st is None:                 # a table may hold one method only
+            lines.append(f"{method}: no models with {d}")
+            continue
+        lines.append(f"{method}: {st['count']} asteroids with {d}; fraction with "
+                     f"c/a < 0.6: {st['fraction_c_a_below_0_6']:.2f}")
+        for axis in ("b_a", "c_a"):
+            values = ", ".join(f"{x:.2f}" for x in st[f"{axis}_percentiles"])
+            lines.append(f"  {axis.replace('_', '/')} percentiles 10/25/50/75/90: {values}")
+    lc = report["lightcurves"]
+    if lc is not None:
+        lines.append(f"lightcurves (LCDB): {lc['count']} main-belt asteroids with {d}; "
+                     f"b/a <= 10^(-0.4 A_max): median bound {lc['median_b_a_bound']:.2f}, "
+                     f"fraction with bound < 0.8: {lc['fraction_bound_below_0_8']:.2f} "
+                     "(equator-on assumption; high phase angles exaggerate amplitudes)")
+    return "\n".join(lines)

@@ -272,10 +272,10 @@ def test_compare_and_stats_use_the_installed_shape_table_from_any_folder(tmp_pat
     ws = tmp_path / "ws"
     small_catalogue(ws)
     monkeypatch.chdir(tmp_path)
-    installed = cli._shapes_table(None)
+    installed = observed.shapes_table(None)
     # not the working folder's catalog/ (there is none here); in an editable install the
     # package's data file is the project's table itself, in a regular one a copy of it
-    assert installed != cli.LOCAL_SHAPES_TABLE and installed.is_file()
+    assert installed != observed.LOCAL_SHAPES_TABLE and installed.is_file()
     assert installed.read_bytes() == project_table.read_bytes()
     with project_table.open(newline="") as handle:
         unsized = sorted({r["name"] for r in csv.DictReader(handle) if not r["diameter_km"]})
