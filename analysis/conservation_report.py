@@ -8,7 +8,7 @@ angular momentum, each relative to the scale the collision sets (the impactor's 
 M_imp v_imp, and the orbital angular momentum of the impact, which is at most M_imp v_imp
 (R_t + R_i) and is used as the scale for every angle), and the change of the total energy
 (kinetic + internal + elastic + potential) relative to the initial kinetic energy of the
-impact. The late-phase scheme (issue 9) switches to a softer material mid-run, which changes the
+impact. The late-phase scheme (pyexp.late_phase) switches to a softer material mid-run, which changes the
 elastic energy at the switch; its energy change is reported but is not a conservation error of
 the integrator. Runs whose mass, momentum or angular momentum changed by more than the printed
 limits are listed.

@@ -1,4 +1,5 @@
-"""What a merger loses, by resolution: the evidence for the bilobed mass band (issue 18).
+"""What a merger loses, by resolution: the evidence for the bilobed mass band
+(pyexp.remnants.BILOBED_MASS_TOLERANCE).
 
     python analysis/merger_mass_loss.py --workspace runs/merger-loss [--csv analysis/merger_mass_loss.csv]
 

@@ -123,7 +123,7 @@ class OutputConfig:
 
 @dataclass(frozen=True)
 class EarlyStopConfig:
-    """Stopping a run once its outcome has settled (opt-in; issue 9, DESIGN.md "Performance").
+    """Stopping a run once its outcome has settled (opt-in; DESIGN.md "Performance").
 
     The largest remnant is measured every ``check_every_t_acc`` t_acc (t_acc = 2 R / v_esc,
     1628 s for two 50 km basalt bodies) from contact on. The run stops, with the reason
@@ -157,7 +157,7 @@ class EarlyStopConfig:
 
 @dataclass(frozen=True)
 class LatePhaseConfig:
-    """A softer material once fragmentation has ended (opt-in; issue 9).
+    """A softer material once fragmentation has ended (opt-in; checked by `pyexp verify --only late_phase`).
 
     The time step is set by the P-wave speed (4.6 km/s in basalt) while the reaccumulating
     rubble moves at ~v_esc = 61 m/s; once nothing fractures any more, the elastic stiffness
@@ -169,7 +169,7 @@ class LatePhaseConfig:
     default 0.25). Pressure (compressed particles' densities are raised to keep it), friction,
     cohesion and the damage reached are kept. The default is the softest of 0.01, 0.1 and 0.25
     that kept the elongated merger of a 200 m/s, 15 deg collision within the tolerances of
-    issue 9 (at 2000 particles, to 3e4 s: b/a 0.32 and 0.26 at 0.1 against 0.24 with the full
+    the opt-in schemes, 5 % in M_lr and 0.05 in b/a and c/a (at 2000 particles, to 3e4 s: b/a 0.32 and 0.26 at 0.1 against 0.24 with the full
     physics, and a split into two bodies at 0.01; docs/performance.md).
 
     The switch happens at the first check (every ``check_every_t_acc`` t_acc after contact,
@@ -308,7 +308,7 @@ def resolved(config: RunConfig) -> dict:
 #: Revision of what a configuration's set-up means, part of every run id: bump it when the same
 #: configuration starts from other initial conditions, so that results made before are never
 #: taken for the new ones (their run directories stay, under their old ids).
-#: 2 (issue 18): both bodies of exactly n_total // 2 particles and exactly the nominal mass
+#: 2 (pyexp 0.2.0): both bodies of exactly n_total // 2 particles and exactly the nominal mass
 #: 4/3 pi R^3 rho0; before, the number of particles kept varied with the seed (1014 and 996).
 SETUP_REVISION = 2
 

@@ -264,7 +264,7 @@ def relaxed_sphere(n: int, radius: float, material: Material | None = None, seed
         xc, _, steps, rel_std = relax_periodic_cube(n_cube, box, h, seed, relaxation, progress)
         x = xc - 0.5 * box
         r2 = np.einsum("ij,ij->i", x, x)
-        nearest = np.argsort(r2, kind="stable")[:n]        # exactly n: equal bodies (issue 18)
+        nearest = np.argsort(r2, kind="stable")[:n]        # exactly n: equal bodies, equal masses
         x = x[nearest]
         x = np.ascontiguousarray(x[space_filling_order(x)])
         info = {"steps": steps, "rel_std": rel_std, "n_cube": n_cube, "box_m": box,

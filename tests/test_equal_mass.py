@@ -1,4 +1,4 @@
-"""Equal-mass bodies (issue 18): both bodies of an impact hold the same number of particles and
+"""Equal-mass bodies: both bodies of an impact hold the same number of particles and
 exactly the nominal mass 4/3 pi R^3 rho0 of the study (Sect. 3.1); the catalogue records the
 requested and the actual counts and M_target; a complete merger reads M_lr / M_target = 2.0
 within what escaped."""

@@ -1,4 +1,4 @@
-"""Which code made a result (issue 18): the build's revision in every output, checkpoints that
+"""Which code made a result: the build's revision in every output, checkpoints that
 refuse another revision's resume, stale runs listed and recomputed without losing anything."""
 
 import json

@@ -345,7 +345,7 @@ def test_a_second_process_cannot_run_the_same_configuration_at_once(finished, tm
         holder.close()
 
 
-# --- the opt-in schemes of issue 9: early stop and the late-phase softer material ------------
+# --- the opt-in schemes: early stop and the late-phase softer material ------------
 
 T_ACC = 1628.0
 ES = cfg.EarlyStopConfig(enabled=True, check_every_t_acc=1.0, window_t_acc=3.0, min_time_t_acc=5.0,

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The atlas of issue 10, from a fresh clone (after `make setup`), run from the repository root:
+# The atlas of the study's grid at 2000 particles, from a fresh clone (after `make setup`), run from the repository root:
 #
 #     bash analysis/atlas/make_atlas.sh            # ~2 h for the grid on this 2-core machine
 #
@@ -11,7 +11,7 @@ set -euo pipefail
 PY=${PY:-.venv/bin/python}
 PYEXP=${PYEXP:-.venv/bin/pyexp}
 OUT=analysis/atlas
-# both opt-in schemes of issue 9 (validated there against the full physics): the late-phase
+# both opt-in schemes (validated against the full physics by `pyexp verify`): the late-phase
 # softer material once fragmentation has ended, and the early stop once the largest remnant
 # has not changed for 5 t_acc
 SCHEMES=(--set late_phase.enabled=true --set early_stop.enabled=true)
