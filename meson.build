@@ -103,7 +103,6 @@ py.install_sources(
   'pyexp/flaws.py',
   'pyexp/snapshots.py',
   'pyexp/lattice.py',
-  'pyexp/verification.py',
   'pyexp/bench.py',
   'pyexp/memory.py',
   'pyexp/cli.py',
@@ -121,6 +120,14 @@ py.install_sources(
   'pyexp/early_stop.py',
   'pyexp/late_phase.py',
   subdir : 'pyexp')
+
+py.install_sources(
+  'pyexp/verification/__init__.py',
+  'pyexp/verification/problems.py',
+  'pyexp/verification/studies.py',
+  'pyexp/verification/registry.py',
+  'pyexp/verification/report.py',
+  subdir : 'pyexp/verification')
 
 # The derived observed-shape table travels with the package, so `pyexp plot compare`
 # and `pyexp observed stats` work from any folder (catalog/README.md says how it is built).

@@ -1,0 +1,40 @@
+"""Physics verification: problems with reference numbers, multi-run studies, their registry and
+report (SI units throughout).
+
+- ``problems``: single problems on lattice set-ups (elastic wave, rigid rotation, energy,
+  momentum, Kepler orbit, hydrostatic sphere, pulled block, block on a slope, column collapse),
+  each returning a dict of figures beside its reference.
+- ``studies``: several runs of one problem, or runs of the collision itself (gravity
+  sub-cycling, strain-rate dependence, approach damage, cohesion, late phase, schemes to the
+  study's end, gravity eta).
+- ``registry``: ``PROBLEMS``, name -> ``Problem`` (function, figure checked, bound, description,
+  slow), and ``HELPERS``, the public functions that are not problems of their own.
+- ``report``: ``run_all`` and ``write_report``, what ``pyexp verify`` calls.
+
+Every name is re-exported here, so ``verification.pulled_block(...)`` and
+``verification.PROBLEMS`` read as before the split.
+"""
+
+from __future__ import annotations
+
+from .problems import (NO_GRAVITY, block_on_slope, column_collapse, elastic_wave_speed,
+                       energy_oscillation, hydrostatic_sphere, kepler_orbit, kepler_separation,
+                       momentum_budget, pulled_block, random_cube, rigid_rotation, soft_basalt)
+from .registry import HELPERS, PROBLEMS, Problem
+from .report import run_all, write_report
+from .studies import (LATE_PHASE_CONDITIONS, approach_damage, cohesion_sensitivity,
+                      gravity_eta_study, gravity_subcycling_study, late_phase_comparison,
+                      schemes_to_study_end, strain_rate_dependence, strain_rate_study)
+
+__all__ = [
+    # problems
+    "NO_GRAVITY", "elastic_wave_speed", "rigid_rotation", "energy_oscillation", "random_cube",
+    "momentum_budget", "soft_basalt", "kepler_separation", "kepler_orbit", "hydrostatic_sphere",
+    "pulled_block", "block_on_slope", "column_collapse",
+    # studies
+    "gravity_subcycling_study", "strain_rate_dependence", "strain_rate_study", "approach_damage",
+    "cohesion_sensitivity", "LATE_PHASE_CONDITIONS", "late_phase_comparison",
+    "schemes_to_study_end", "gravity_eta_study",
+    # registry and report
+    "Problem", "PROBLEMS", "HELPERS", "run_all", "write_report",
+]
