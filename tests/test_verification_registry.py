@@ -83,7 +83,7 @@ def _registered_functions() -> tuple:
 
 
 def test_every_record_is_a_well_typed_problem_under_its_own_name():
-    assert len(PROBLEMS) >= 16
+    assert len(PROBLEMS) >= 17
     for name, problem in PROBLEMS.items():
         assert isinstance(problem, Problem)
         assert problem.name == name and name.isidentifier()
@@ -139,6 +139,34 @@ def test_every_public_function_is_registered_or_a_listed_helper():
     assert not unexplained, f"register these or list them in registry.HELPERS: {unexplained}"
     assert set(HELPERS) <= public, "HELPERS lists a function that does not exist"
     assert not set(HELPERS) & direct, "HELPERS lists a registered function"
+
+
+def test_cohesion_sensitivity_is_registered_as_a_slow_problem():
+    problem = PROBLEMS["cohesion"]
+    assert problem.slow and problem.function is studies.cohesion_outcome_changes
+    assert problem.bound == studies.COHESION_MASS_TOLERANCE == 0.05
+
+
+def test_cohesion_figures_are_changes_against_the_first_cohesion(monkeypatch):
+    def rows(m, b, c, shape="elongated"):
+        return [dict(cohesion_pa=y0, m_lr_ratio=mi, b_a=bi, c_a=ci, shape_class=s)
+                for y0, mi, bi, ci, s in zip((10e6, 1e6, 0.0), m, b, c, shape)]
+
+    measured = rows((1.910, 1.924, 1.932), (0.24, 0.28, 0.28), (0.16, 0.25, 0.22),
+                    ("elongated",) * 3)
+    monkeypatch.setattr(studies, "cohesion_sensitivity", lambda **_: measured)
+    fig = studies.cohesion_outcome_changes()
+    assert fig["max_m_lr_rel_change"] == pytest.approx(0.022 / 1.910)
+    assert fig["max_b_a_change"] == pytest.approx(0.04)
+    assert fig["max_c_a_change"] == pytest.approx(0.09)
+    assert fig["same_class"] and PROBLEMS["cohesion"].passed(fig["max_m_lr_rel_change"])
+
+    flipped = rows((1.910, 1.911, 1.912), (0.24, 0.24, 0.24), (0.16, 0.16, 0.16),
+                   ("elongated", "elongated", "bilobed"))
+    monkeypatch.setattr(studies, "cohesion_sensitivity", lambda **_: flipped)
+    fig = studies.cohesion_outcome_changes()
+    assert not fig["same_class"] and fig["max_m_lr_rel_change"] == float("inf")
+    assert not PROBLEMS["cohesion"].passed(fig["max_m_lr_rel_change"])
 
 
 def test_the_package_re_exports_every_public_name():

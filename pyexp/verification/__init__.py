@@ -22,9 +22,10 @@ from .problems import (NO_GRAVITY, block_on_slope, column_collapse, elastic_wave
                        momentum_budget, pulled_block, random_cube, rigid_rotation, soft_basalt)
 from .registry import HELPERS, PROBLEMS, Problem
 from .report import run_all, write_report
-from .studies import (LATE_PHASE_CONDITIONS, approach_damage, cohesion_sensitivity,
-                      gravity_eta_study, gravity_subcycling_study, late_phase_comparison,
-                      schemes_to_study_end, strain_rate_dependence, strain_rate_study)
+from .studies import (COHESION_MASS_TOLERANCE, LATE_PHASE_CONDITIONS, approach_damage,
+                      cohesion_outcome_changes, cohesion_sensitivity, gravity_eta_study,
+                      gravity_subcycling_study, late_phase_comparison, schemes_to_study_end,
+                      strain_rate_dependence, strain_rate_study)
 
 __all__ = [
     # problems
@@ -33,8 +34,8 @@ __all__ = [
     "pulled_block", "block_on_slope", "column_collapse",
     # studies
     "gravity_subcycling_study", "strain_rate_dependence", "strain_rate_study", "approach_damage",
-    "cohesion_sensitivity", "LATE_PHASE_CONDITIONS", "late_phase_comparison",
-    "schemes_to_study_end", "gravity_eta_study",
+    "cohesion_sensitivity", "cohesion_outcome_changes", "COHESION_MASS_TOLERANCE",
+    "LATE_PHASE_CONDITIONS", "late_phase_comparison", "schemes_to_study_end", "gravity_eta_study",
     # registry and report
     "Problem", "PROBLEMS", "HELPERS", "run_all", "write_report",
 ]

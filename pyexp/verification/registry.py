@@ -21,8 +21,9 @@ from typing import Callable, Mapping
 
 from .problems import (_momentum_problem, block_on_slope, column_collapse, elastic_wave_speed,
                        energy_oscillation, hydrostatic_sphere, kepler_orbit, rigid_rotation)
-from .studies import (approach_damage, gravity_subcycling_study, late_phase_comparison,
-                      schemes_to_study_end, strain_rate_dependence)
+from .studies import (COHESION_MASS_TOLERANCE, approach_damage, cohesion_outcome_changes,
+                      gravity_subcycling_study, late_phase_comparison, schemes_to_study_end,
+                      strain_rate_dependence)
 
 __all__ = ["Problem", "PROBLEMS", "HELPERS"]
 
@@ -129,6 +130,10 @@ PROBLEMS: Mapping[str, Problem] = _registry(
             "late phase + early stop vs full physics to 1e5 s (200 m/s, 15 deg): "
             "largest change of M_lr (5 %), b/a, c/a (0.05) over its tolerance, "
             "same class", slow=True),
+    Problem("cohesion", cohesion_outcome_changes, "max_m_lr_rel_change", COHESION_MASS_TOLERANCE,
+            "Y_0 = 10, 1, 0 MPa (200 m/s, 15 deg, 1000 particles): largest relative change of "
+            "M_lr/M_target (inf if the class changes); cohesion negligible (Jutzi 2015)",
+            slow=True),
 )
 
 #: public functions of the package that are not a problem of their own -> why
@@ -143,7 +148,7 @@ HELPERS: Mapping[str, str] = MappingProxyType({
                          "measurement of what sets the exponent (README), no single bound",
     "gravity_eta_study": "the measurement behind the default gravity_eta (docs/performance.md), "
                          "no single bound; gravity_subcycling and kepler_subcycled check it",
-    "cohesion_sensitivity": "a collision per cohesion, returns rows: not registered yet",
+    "cohesion_sensitivity": "the rows behind the cohesion problem (cohesion_outcome_changes)",
     "run_all": "the report: runs the registered problems",
     "write_report": "the report: writes report.md and verification.png",
 })

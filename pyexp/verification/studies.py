@@ -9,7 +9,7 @@ References of the studies:
 - gravity_subcycling_study, gravity_eta_study: gravity every step as the reference.
 - strain_rate_dependence, strain_rate_study: Grady & Kipp 1980, sigma_f ~ rate^(3 / (m + 3)).
 - approach_damage: stays ~0 (the bodies are settled by ``pyexp.ic.impact`` before they meet).
-- cohesion_sensitivity: Jutzi 2015 (PSS 107, 3) finds cohesion
+- cohesion_sensitivity, cohesion_outcome_changes: Jutzi 2015 (PSS 107, 3) finds cohesion
   negligible for targets much larger than 1 km; Y_0 = 10 MPa is the project's choice
   (``pyexp.materials.basalt``).
 - late_phase_comparison, schemes_to_study_end: the full physics as the reference, with the
@@ -19,6 +19,7 @@ References of the studies:
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -29,8 +30,8 @@ from .problems import kepler_orbit, pulled_block
 
 __all__ = [
     "gravity_subcycling_study", "strain_rate_dependence", "strain_rate_study", "approach_damage",
-    "cohesion_sensitivity", "LATE_PHASE_CONDITIONS", "late_phase_comparison",
-    "schemes_to_study_end", "gravity_eta_study"]
+    "cohesion_sensitivity", "cohesion_outcome_changes", "COHESION_MASS_TOLERANCE",
+    "LATE_PHASE_CONDITIONS", "late_phase_comparison", "schemes_to_study_end", "gravity_eta_study"]
 
 
 def gravity_subcycling_study(intervals=(1, 4, 8, 16, 0), fraction=0.1, n_per_body=300) -> dict:
@@ -155,6 +156,47 @@ def cohesion_sensitivity(cohesions=(10e6, 1e6, 0.0), v_imp=200.0, theta_deg=15.0
         o = remnants.outcome(state.x, state.m, m_target=m_target, h=state.h)
         rows.append(dict(o.as_dict(), cohesion_pa=float(y0), steps=state.steps))
     return rows
+
+
+#: M_lr / M_target may change by this fraction (relative) over the cohesions of
+#: ``cohesion_outcome_changes`` for Y_0 to count as negligible: the tolerance the project already
+#: uses for "the same outcome" (late_phase_comparison, schemes_to_study_end).
+COHESION_MASS_TOLERANCE = 0.05
+
+
+def cohesion_outcome_changes(**kwargs) -> dict:
+    """``cohesion_sensitivity`` (its arguments; the first cohesion, by default the 10 MPa of
+    ``pyexp.materials.basalt``, is the reference) reduced to the figures that decide whether
+    Y_0 matters: the largest |dM/M| of M_lr / M_target and the largest |d(b/a)|, |d(c/a)| over
+    the other cohesions, and whether all have the reference's shape class.
+
+    The checked figure, ``max_m_lr_rel_change``, is the mass change, set to inf if any cohesion
+    changes the Table 1 class (so a class change always fails its bound,
+    COHESION_MASS_TOLERANCE). The axis ratios are reported but not bounded: at the defaults
+    (1000 particles) c/a moves non-monotonically with Y_0 (0.16, 0.25, 0.22 for 10, 1, 0 MPa),
+    by more than the late-phase tolerance 0.05, while the class stays elongated (b/a and c/a far
+    below the 0.7 threshold) and M_lr / M_target moves by 1.2 %."""
+    rows = cohesion_sensitivity(**kwargs)
+    reference = rows[0]
+
+    def change(key, row):
+        a, b = reference[key], row[key]
+        finite_a = a is not None and math.isfinite(a)
+        finite_b = b is not None and math.isfinite(b)
+        if not (finite_a and finite_b):
+            return 0.0 if finite_a == finite_b else float("inf")
+        return abs(b - a)
+
+    others = rows[1:]
+    m_change = max((abs(r["m_lr_ratio"] / reference["m_lr_ratio"] - 1.0) for r in others),
+                   default=0.0)
+    same_class = all(r["shape_class"] == reference["shape_class"] for r in others)
+    return {"rows": rows, "reference_cohesion_pa": reference["cohesion_pa"],
+            "max_m_lr_rel_change": m_change if same_class else float("inf"),
+            "max_m_lr_rel_change_measured": m_change,
+            "max_b_a_change": max((change("b_a", r) for r in others), default=0.0),
+            "max_c_a_change": max((change("c_a", r) for r in others), default=0.0),
+            "same_class": same_class, "tolerance": COHESION_MASS_TOLERANCE}
 
 
 LATE_PHASE_CONDITIONS = ((100.0, 15.0), (200.0, 15.0), (300.0, 30.0))
