@@ -19,7 +19,7 @@ import subprocess
 import sys
 
 #: what makes a result, relative to the source root (glob patterns)
-RESULT_SOURCES = ("fortran/*.f90", "fortran/f2cmap", "pyexp/*.py", "meson.build", "meson.options")
+RESULT_SOURCES = ("fortran/*.f90", "fortran/f2cmap", "pyexp/**/*.py", "meson.build", "meson.options")
 
 
 def source_digest(source_root) -> str:

@@ -157,7 +157,7 @@ class _VerifyHelp(argparse.Action):
 
         width = max(map(len, verification.PROBLEMS))
         parser.epilog = "problems (* the slow ones; `pyexp verify` runs them all):\n" + "\n".join(
-            f"  {name:<{width}} {'*' if problem[4] else ' '} {problem[3]}"
+            f"  {name:<{width}} {'*' if problem.slow else ' '} {problem.description}"
             for name, problem in verification.PROBLEMS.items())
         parser.print_help()
         parser.exit()

@@ -509,7 +509,7 @@ def test_verify_only_runs_the_named_problem_and_refuses_unknown_names(tmp_path, 
     assert "'no_such_problem'" in err and "late_phase" in err
     assert not (tmp_path / "verify").exists()             # refused before any compute
     quick = "momentum"
-    assert not verification.PROBLEMS[quick][4]             # a quick (not slow) problem
+    assert not verification.PROBLEMS[quick].slow             # a quick (not slow) problem
     assert cli.main(["verify", "--only", quick, "--workspace", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "verify" / "verification.json").read_text())
     assert list(report) == [quick]

@@ -177,12 +177,3 @@ def test_the_package_re_exports_every_public_name():
         for name in module.__all__:
             assert getattr(verification, name) is getattr(module, name)
     assert set(_public_functions()) <= set(verification.__all__)
-
-
-def test_a_record_still_reads_as_the_old_tuple():
-    # pyexp/cli.py (verify --help) and tests/test_simulation.py read [3] and [4]
-    problem = PROBLEMS["kepler_subcycled"]
-    function, figure, bound, description, slow = problem
-    assert (function, figure, bound, description, slow) == (
-        problem.function, problem.figure, problem.bound, problem.description, problem.slow)
-    assert problem[3] == problem.description and problem[4] is True

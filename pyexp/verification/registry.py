@@ -27,9 +27,6 @@ from .studies import (COHESION_MASS_TOLERANCE, approach_damage, cohesion_outcome
 
 __all__ = ["Problem", "PROBLEMS", "HELPERS"]
 
-#: the order of the fields of the 5-tuples ``PROBLEMS`` held before it held ``Problem`` records
-_LEGACY_FIELDS = ("function", "figure", "bound", "description", "slow")
-
 
 @dataclass(frozen=True)
 class Problem:
@@ -62,11 +59,6 @@ class Problem:
     def passed(self, value) -> bool:
         """Whether a value of the figure is within the bound."""
         return abs(value) <= self.bound
-
-    def __getitem__(self, index):
-        """The record read as the old 5-tuple (function, figure, bound, description, slow), for
-        readers not yet changed to the field names; new code reads the fields."""
-        return tuple(getattr(self, field) for field in _LEGACY_FIELDS)[index]
 
 
 def _relative(fig, key, reference):
