@@ -58,13 +58,10 @@ def _verify(args, slow=False, label="verification") -> int:
     max_threads, team = sph.thread_report()
     print(f"pyexp {label}: physics verification problems (SI units), {team} OpenMP threads")
     results = verification.run_all(names=only, slow=slow)
-    out_dir = _workspace(args) / label
-    out_dir.mkdir(parents=True, exist_ok=True)
-    report = out_dir / "verification.json"
-    report.write_text(json.dumps(results, indent=2, default=float))
-    markdown = verification.write_report(results, out_dir)
+    markdown = verification.write_report(results, _workspace(args) / label)
     failed = [k for k, v in results.items() if not v["passed"]]
-    print(f"figures written to {report.resolve()}; report: {markdown.resolve()}")
+    print(f"figures written to {(markdown.parent / 'verification.json').resolve()}; "
+          f"report: {markdown.resolve()}")
     if failed:
         print(f"FAILED: {', '.join(failed)}", file=sys.stderr)
         return 1

@@ -330,6 +330,8 @@ def test_verification_report_has_a_row_and_a_bar_per_problem(tmp_path):
     assert "2 of 3 problems within their bounds" in text
     assert text.count("| pass |") == 2 and "**FAIL**" in text
     assert (tmp_path / "verification.png").stat().st_size > 1000
+    figures = json.loads((tmp_path / "verification.json").read_text())
+    assert figures["fake_failure"]["passed"] is False and figures["momentum"]["checked"] == "force_rel"
 
 
 def test_a_second_process_cannot_run_the_same_configuration_at_once(finished, tmp_path):

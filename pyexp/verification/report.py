@@ -8,6 +8,7 @@ problems are in the headers of ``problems.py`` and ``studies.py``.
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -37,8 +38,9 @@ def run_all(names=None, slow=False, echo=print) -> dict:
 
 def write_report(results: dict, out_dir, title="pyexp verification") -> Path:
     """A short Markdown report of ``run_all``'s results: one row per problem (its figure of
-    merit, the bound, pass or fail, what it checks) and a figure of |figure| / bound per problem
-    (log scale; below 1 passes). Returns the path of ``report.md``."""
+    merit, the bound, pass or fail, what it checks), a figure of |figure| / bound per problem
+    (log scale; below 1 passes), and every figure of every problem in ``verification.json``.
+    Returns the path of ``report.md``."""
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -46,6 +48,7 @@ def write_report(results: dict, out_dir, title="pyexp verification") -> Path:
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "verification.json").write_text(json.dumps(results, indent=2, default=float))
     names = list(results)
     ratios = [max(abs(results[n][results[n]["checked"]]) / results[n]["bound"], 1e-17) for n in names]
     fig, ax = plt.subplots(figsize=(8, 0.35 * len(names) + 1.2), constrained_layout=True)
