@@ -65,6 +65,7 @@ build_info_py = custom_target('_build_info.py',
 fortran_sources = files(
   'fortran/kinds.f90',
   'fortran/constants.f90',
+  'fortran/errors.f90',
   'fortran/timers.f90',
   'fortran/kernel.f90',
   'fortran/eos_tillotson.f90',

@@ -4,33 +4,80 @@
 !> the wrong type or memory order: Python owns the state and Fortran updates it in place.
 !> Layout (Fortran view of C-ordered numpy arrays): x, v, acc (3, n); s, ds (6, n) with components
 !> xx, yy, zz, xy, xz, yz; material ids 1-based (1 .. max_materials).
+!> Errors: entry points that can fail return ierr, a code of module errors (0 = none); they never
+!> stop the program (pyexp.sph raises KernelError for a code).
+!> Sizes that Python mirrors (the material slots, the timer slots and their names, the lengths
+!> of the statistics arrays, the error codes) are returned by kernel_layout and phase_name, and
+!> pyexp.sph checks its own tables against them when it loads the extension. The statistics
+!> arrays are declared with literal lengths (f2py cannot size an array by a named constant); the
+!> n_*_stats constants below are those lengths, and tests/test_fortran_boundary.py checks that
+!> the arrays returned have them.
 module api
   use kinds, only: dp, i4, i8
   use omp_lib, only: omp_get_max_threads, omp_get_num_threads, omp_set_num_threads
+  use errors, only: err_none, n_errors
   use kernel, only: kernel_support, kernel_set_support, kernel_w, kernel_grad_factor, kernel_enclosed_fraction, &
                     kernel_constants
-  use eos_tillotson, only: eos_set_material, eos_evaluate
+  use eos_tillotson, only: max_materials, n_material_values, tillotson_material, &
+                           tillotson_parameters, tillotson_evaluate, eos_set_material, &
+                           eos_evaluate, eos_material_values
   use neighbours, only: nbr_build, nbr_update, nbr_invalidate, nbr_start, nbr_list, nbr_order, &
-                        nbr_rank, nbr_total
+                        nbr_rank, nbr_total, nbr_set_entry_limit
   use sph_solid, only: sph_set_parameters, sph_derivatives
-  use damage, only: damage_set_material, damage_set_parameters
+  use damage, only: damage_set_material, damage_set_parameters, damage_relieved_pressure
   use relaxation, only: relax_periodic
   use plasticity, only: plasticity_set_material, yield_return, yield_strength
   use integrator, only: integrator_set_parameters, integrator_set_gravity, integrator_set_boundary, &
                         integrator_gravity_on, integrator_derivatives, &
                         integrator_advance, integrator_gravity
-  use timers, only: timer_seconds, timer_reset, n_timers
+  use timers, only: timer_seconds, timer_reset, n_timers, timer_names
   use gravity_tree, only: gravity_set_parameters, gravity_tree_accelerations, gravity_direct, &
                           gravity_softening, gravity_tree_stats, gravity_tree_seconds
   implicit none
   private
-  public :: set_threads, thread_report, set_kernel_support, kernel_values, set_material, &
-            set_numerics, eos, derivatives, advance, velocity_gradient, build_neighbours, &
-            get_neighbours, invalidate_neighbours, get_phase_seconds, clear_phase_seconds, &
-            set_gravity, gravity, gravity_softening_values, set_strength, set_fracture, &
-            set_boundary, apply_yield, relax_periodic_steps
+  public :: set_threads, thread_report, kernel_layout, phase_name, set_kernel_support, &
+            kernel_values, set_material, material_values, set_numerics, eos, eos_parameters, &
+            relieved_pressure, derivatives, advance, velocity_gradient, build_neighbours, &
+            get_neighbours, invalidate_neighbours, set_neighbour_entry_limit, get_phase_seconds, &
+            clear_phase_seconds, set_gravity, gravity, gravity_softening_values, set_strength, &
+            set_fracture, set_boundary, apply_yield, relax_periodic_steps
+
+  ! lengths of the stats arrays of derivatives, advance and gravity (see the header)
+  integer(i4), parameter :: n_derivative_stats = 3
+  integer(i4), parameter :: n_advance_stats = 5
+  integer(i4), parameter :: n_gravity_stats = 4
 
 contains
+
+  !> The sizes Python mirrors: material slots, timer slots, the lengths of the statistics arrays
+  !> of derivatives, advance and gravity, the largest error code, the reals of a material record.
+  subroutine kernel_layout(n_material_slots, n_timer_slots, derivative_stats, advance_stats, &
+                           gravity_stats, error_codes, material_record)
+    integer(i4), intent(out) :: n_material_slots, n_timer_slots, derivative_stats, advance_stats
+    integer(i4), intent(out) :: gravity_stats, error_codes, material_record
+    n_material_slots = max_materials
+    n_timer_slots = n_timers
+    derivative_stats = n_derivative_stats
+    advance_stats = n_advance_stats
+    gravity_stats = n_gravity_stats
+    error_codes = n_errors
+    material_record = n_material_values
+  end subroutine kernel_layout
+
+  !> The name of timer slot (1 .. n_timers; blank outside) as character codes, blank-padded: an
+  !> integer array rather than a character argument, whose f2py wrapper does not compile
+  !> without a warning.
+  subroutine phase_name(slot, codes)
+    integer(i4), intent(in) :: slot
+    integer(i4), intent(out) :: codes(16)
+    character(len=16) :: name
+    integer(i4) :: k
+    name = ''
+    if (slot >= 1 .and. slot <= n_timers) name = timer_names(slot)
+    do k = 1, len(name)
+      codes(k) = ichar(name(k:k))
+    end do
+  end subroutine phase_name
 
   subroutine set_threads(nthreads)
     integer(i4), intent(in) :: nthreads
@@ -42,7 +89,7 @@ contains
     integer(i4), intent(out) :: max_threads, team_size
     max_threads = omp_get_max_threads()
     team_size = 0
-    !$omp parallel
+    !$omp parallel default(none) shared(team_size)
     !$omp master
     team_size = omp_get_num_threads()
     !$omp end master
@@ -74,6 +121,13 @@ contains
                           shear_modulus, rho_min_cold, cs_min_fraction)
   end subroutine set_material
 
+  !> The EoS record of table slot imat (the order of module eos_tillotson's tillotson_material).
+  subroutine material_values(imat, values)
+    integer(i4), intent(in) :: imat
+    real(dp), intent(out) :: values(13)
+    values = eos_material_values(imat)
+  end subroutine material_values
+
   !> cfl_longitudinal: 1 to use the P-wave speed in the time step (see integrator), 0 the bulk one.
   subroutine set_numerics(alpha_vis, beta_vis, eps_vis, bl_max_condition, c_cfl, dt_max, skin, &
                           cfl_longitudinal)
@@ -89,19 +143,48 @@ contains
     integer(i4), intent(in) :: mat(n)
     real(dp), intent(out) :: p(n), cs(n)
     integer(i4) :: i
-    !$omp parallel do schedule(static)
+    !$omp parallel do default(none) shared(n, mat, rho, u, p, cs) schedule(static)
     do i = 1, n
       call eos_evaluate(mat(i), rho(i), u(i), p(i), cs(i))
     end do
     !$omp end parallel do
   end subroutine eos
 
+  !> The EoS of a material given by its parameters (those of set_material), not by a table slot:
+  !> it reads and writes no module state, so it may run between or beside a run's calls.
+  subroutine eos_parameters(n, rho, u, rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta, &
+                            shear_modulus, rho_min_cold, cs_min_fraction, p, cs)
+    integer(i4), intent(in) :: n
+    real(dp), intent(in) :: rho(n), u(n)
+    real(dp), intent(in) :: rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta
+    real(dp), intent(in) :: shear_modulus, rho_min_cold, cs_min_fraction
+    real(dp), intent(out) :: p(n), cs(n)
+    type(tillotson_material) :: mat
+    integer(i4) :: i
+    mat = tillotson_parameters(rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta, &
+                               shear_modulus, rho_min_cold, cs_min_fraction)
+    !$omp parallel do default(none) shared(n, mat, rho, u, p, cs) schedule(static)
+    do i = 1, n
+      call tillotson_evaluate(mat, rho(i), u(i), p(i), cs(i))
+    end do
+    !$omp end parallel do
+  end subroutine eos_parameters
+
+  !> The damage-relieved pressure of Eq. (12), p_d = (1 - D) p where p < 0, D = dmg3^3.
+  subroutine relieved_pressure(n, p, dmg3, p_d)
+    integer(i4), intent(in) :: n
+    real(dp), intent(in) :: p(n), dmg3(n)
+    real(dp), intent(out) :: p_d(n)
+    p_d = damage_relieved_pressure(p, dmg3)
+  end subroutine relieved_pressure
+
   !> Derivatives of the current state (updates the neighbour lists if needed).
   !> Damage: dmg3 = D^(1/3), its rate ddmg3; flaws of particle i: flaw_eps(flaw_start(i) :
   !> flaw_start(i+1) - 1) (1-based offsets, ascending activation strains).
   !> stats: (1) particles on the Bonet-Lok fallback, (2) kernel-support pairs, (3) 1 if rebuilt.
+  !> ierr: a code of module errors (0: none; otherwise the derivatives were not computed).
   subroutine derivatives(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, flaw_eps, p, &
-                         p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, stats)
+                         p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, stats, ierr)
     integer(i4), intent(in) :: n, nflaw
     real(dp), intent(inout) :: x(3, n), v(3, n), m(n), rho(n), u(n), s(6, n), dmg3(n)
     integer(i4), intent(inout) :: mat(n), flaw_start(n + 1)
@@ -110,11 +193,12 @@ contains
     real(dp), intent(inout) :: p(n), cs(n), acc(3, n), drho(n), du(n), ds(6, n), ddmg3(n)
     real(dp), intent(inout) :: p_intact(n), damage_bound(n)
     integer(i8), intent(out) :: stats(3)
+    integer(i4), intent(out) :: ierr
     integer(i4) :: n_fallback
     logical :: rebuilt
     call integrator_derivatives(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, flaw_eps, &
                                 p, p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, &
-                                n_fallback, stats(2), rebuilt)
+                                n_fallback, stats(2), rebuilt, ierr)
     stats(1) = n_fallback
     stats(3) = merge(1_i8, 0_i8, rebuilt)
   end subroutine derivatives
@@ -124,10 +208,12 @@ contains
   !> gravity_elapsed seconds ago, and its rate of change grav_rate (m s^-3); computed at the
   !> current positions first if have_gravity = 0 (set to 1 on return). stats: (1) steps done, (2) neighbour rebuilds, (3) Bonet-Lok fallbacks
   !> and (4) kernel pairs in the last step, (5) gravity evaluations. dt_last: the last dt (s).
+  !> ierr: a code of module errors (0: none; otherwise the step in progress stopped half-way and
+  !> the state is not to be continued).
   subroutine advance(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, flaw_eps, p, &
                      p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, grav, pot, grav_rate, &
                      have_gravity, gravity_age, gravity_elapsed, t, t_stop, max_steps, &
-                     dt_last, stats)
+                     dt_last, stats, ierr)
     integer(i4), intent(in) :: n, max_steps, nflaw
     real(dp), intent(inout) :: x(3, n), v(3, n), m(n), rho(n), u(n), s(6, n), dmg3(n)
     integer(i4), intent(inout) :: mat(n), flaw_start(n + 1)
@@ -140,9 +226,13 @@ contains
     real(dp), intent(inout) :: gravity_elapsed, t
     real(dp), intent(out) :: dt_last
     integer(i8), intent(out) :: stats(5)
+    integer(i4), intent(out) :: ierr
     integer(i4) :: steps_done, n_rebuilds, n_fallback, n_gravity
+    stats = 0
+    dt_last = 0.0_dp
     if (have_gravity == 0 .and. integrator_gravity_on()) then
-      call integrator_gravity(n, x, m, h, grav, pot)
+      call integrator_gravity(n, x, m, h, grav, pot, ierr)
+      if (ierr /= err_none) return
       have_gravity = 1
       gravity_age = 0
       gravity_elapsed = 0.0_dp
@@ -152,7 +242,7 @@ contains
                             p, p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, grav, pot, &
                             grav_rate, gravity_age, &
                             gravity_elapsed, t, t_stop, max_steps, &
-                            steps_done, dt_last, n_rebuilds, n_fallback, stats(4), n_gravity)
+                            steps_done, dt_last, n_rebuilds, n_fallback, stats(4), n_gravity, ierr)
     stats(1) = steps_done
     stats(2) = n_rebuilds
     stats(3) = n_fallback
@@ -170,19 +260,22 @@ contains
 
   !> Gravitational accelerations (m s^-2) and potentials (J/kg) by the tree (method 1) or by
   !> direct summation (method 0). stats: tree nodes, leaves, particle-particle and
-  !> particle-node interactions; seconds: tree build and walk (tree only).
-  subroutine gravity(n, x, m, h, method, acc, pot, stats, seconds)
+  !> particle-node interactions; seconds: tree build and walk (tree only). ierr: a code of
+  !> module errors (0: none).
+  subroutine gravity(n, x, m, h, method, acc, pot, stats, seconds, ierr)
     integer(i4), intent(in) :: n, method
     real(dp), intent(in) :: x(3, n), m(n), h
     real(dp), intent(out) :: acc(3, n), pot(n)
     integer(i8), intent(out) :: stats(4)
     real(dp), intent(out) :: seconds(2)
+    integer(i4), intent(out) :: ierr
+    ierr = err_none
     if (method == 0) then
       call gravity_direct(n, x, m, h, acc, pot)
       stats = 0
       seconds = 0.0_dp
     else
-      call gravity_tree_accelerations(n, x, m, h, acc, pot)
+      call gravity_tree_accelerations(n, x, m, h, acc, pot, ierr)
       stats = gravity_tree_stats
       seconds = gravity_tree_seconds
     end if
@@ -200,21 +293,24 @@ contains
   end subroutine gravity_softening_values
 
   !> The Bonet-Lok corrected velocity gradient gradv(a, b, i) = dv^a/dx^b (s^-1), for tests.
-  subroutine velocity_gradient(n, x, v, m, rho, u, s, mat, h, gradv, n_fallback)
+  !> ierr: a code of module errors (0: none; otherwise gradv is not computed).
+  subroutine velocity_gradient(n, x, v, m, rho, u, s, mat, h, gradv, n_fallback, ierr)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), v(3, n), m(n), rho(n), u(n), s(6, n), h
     integer(i4), intent(in) :: mat(n)
     real(dp), intent(out) :: gradv(3, 3, n)
-    integer(i4), intent(out) :: n_fallback
+    integer(i4), intent(out) :: n_fallback, ierr
     real(dp), allocatable :: p(:), p_intact(:), cs(:), acc(:, :), drho(:), du(:), ds(:, :), dmg3(:)
     integer(i8) :: n_pairs
     logical :: rebuilt
     allocate(p(n), p_intact(n), cs(n), acc(3, n), drho(n), du(n), ds(6, n), dmg3(n))
     dmg3 = 0.0_dp
+    n_fallback = 0
     ! any skin gives the same gradient (lists are exact within the support); 0 builds the tightest
-    call nbr_update(n, x, kernel_support() * h, 0.0_dp, rebuilt)
+    call nbr_update(n, x, kernel_support() * h, 0.0_dp, rebuilt, ierr)
+    if (ierr /= err_none) return
     call sph_derivatives(n, x, v, m, rho, u, s, mat, h, dmg3, p, p_intact, cs, acc, drho, du, ds, &
-                         n_fallback, n_pairs, gradv)
+                         n_fallback, n_pairs, ierr, gradv)
   end subroutine velocity_gradient
 
   !> Fixed particles (is_fixed /= 0 keeps the velocity; n = 0: none) and a uniform external
@@ -258,14 +354,23 @@ contains
     call damage_set_parameters(size_factor, count_exponent)
   end subroutine set_fracture
 
-  !> Builds lists of all pairs closer than r_list (m); returns the number of list entries.
-  subroutine build_neighbours(n, x, r_list, total)
+  !> Builds lists of all pairs closer than r_list (m); returns the number of list entries and ierr
+  !> (a code of module errors; 0: none, otherwise no lists and total = 0).
+  subroutine build_neighbours(n, x, r_list, total, ierr)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), r_list
     integer(i8), intent(out) :: total
-    call nbr_build(n, x, r_list)
+    integer(i4), intent(out) :: ierr
+    call nbr_build(n, x, r_list, ierr)
     total = nbr_total
   end subroutine build_neighbours
+
+  !> The most list entries a build may hold (limit <= 0: the default, 2**31 - 2): tests lower it
+  !> to reach the error path of a build with too many pairs.
+  subroutine set_neighbour_entry_limit(limit)
+    integer(i8), intent(in) :: limit
+    call nbr_set_entry_limit(limit)
+  end subroutine set_neighbour_entry_limit
 
   !> Copies out the lists of the last build in particle order: start (n + 1, 1-based offsets,
   !> the list of particle i at start(i):start(i+1)-1) and list (total, particle indices).
@@ -296,10 +401,15 @@ contains
   end subroutine invalidate_neighbours
 
   !> Accumulated wall-clock seconds per phase (module timers): neighbours, SPH set-up, SPH
-  !> pairs, damage, plasticity, integration, gravity build, gravity walk.
-  subroutine get_phase_seconds(seconds)
-    real(dp), intent(out) :: seconds(8)
-    seconds = timer_seconds(1:n_timers)
+  !> pairs, damage, plasticity, integration, gravity build, gravity walk (names: phase_name).
+  !> n: the number of slots wanted (kernel_layout's n_timer_slots); slots beyond n_timers are 0.
+  subroutine get_phase_seconds(n, seconds)
+    integer(i4), intent(in) :: n
+    real(dp), intent(out) :: seconds(n)
+    integer(i4) :: k
+    k = min(n, n_timers)
+    seconds = 0.0_dp
+    seconds(1:k) = timer_seconds(1:k)
   end subroutine get_phase_seconds
 
   subroutine clear_phase_seconds()
@@ -307,13 +417,16 @@ contains
   end subroutine clear_phase_seconds
 
   !> nsteps steps of the damped periodic relaxation of module relaxation (initial conditions).
-  subroutine relax_periodic_steps(n, x, v, m, h, box, c, dt, damping, skin, nsteps, rho, rel_std)
+  !> ierr: a code of module errors (0: none).
+  subroutine relax_periodic_steps(n, x, v, m, h, box, c, dt, damping, skin, nsteps, rho, rel_std, &
+                                  ierr)
     integer(i4), intent(in) :: n, nsteps
     real(dp), intent(inout) :: x(3, n), v(3, n)
     real(dp), intent(in) :: m(n), h, box, c, dt, damping, skin
     real(dp), intent(inout) :: rho(n)
     real(dp), intent(out) :: rel_std
-    call relax_periodic(n, x, v, m, h, box, c, dt, damping, skin, nsteps, rho, rel_std)
+    integer(i4), intent(out) :: ierr
+    call relax_periodic(n, x, v, m, h, box, c, dt, damping, skin, nsteps, rho, rel_std, ierr)
   end subroutine relax_periodic_steps
 
 end module api

@@ -30,7 +30,7 @@ module damage
   implicit none
   private
   public :: damage_set_material, damage_set_parameters, damage_rates, damage_limit, &
-            principal_max, youngs_modulus
+            principal_max, youngs_modulus, damage_relieved_pressure
 
   real(dp), save :: crack_speed_fraction(max_materials) = 0.4_dp
   real(dp), save :: crack_size_factor = 1.0_dp
@@ -51,6 +51,21 @@ contains
     crack_size_factor = size_factor
     flaw_count_exponent = count_exponent
   end subroutine damage_set_parameters
+
+  !> Eq. (12): the damage-relieved pressure p_d = (1 - D) p for p < 0, p for p >= 0, from the
+  !> integrated D^(1/3) (dmg3). The one place the relief is written: the SPH pressures of module
+  !> sph_solid and api's relieved_pressure call it. D is formed here, inside the expression
+  !> (1 - dmg3^3) p, so that the compiler contracts it exactly as it did where the relief was
+  !> written out at each use (a D computed by the caller and passed in rounds differently
+  !> where fused multiply-adds are formed).
+  pure elemental real(dp) function damage_relieved_pressure(p, dmg3) result(p_d)
+    real(dp), intent(in) :: p, dmg3
+    if (p < 0.0_dp) then
+      p_d = (1.0_dp - dmg3**3) * p                  ! Eq. (12)
+    else
+      p_d = p
+    end if
+  end function damage_relieved_pressure
 
   pure real(dp) function youngs_modulus(imat)
     integer(i4), intent(in) :: imat
@@ -91,7 +106,9 @@ contains
     real(dp) :: sigma(6), eps, growth
     integer(i4) :: i, j, n_tot, n_act, imat
 
-    !$omp parallel do schedule(static) private(sigma, eps, growth, j, n_tot, n_act, imat)
+    !$omp parallel do default(none) schedule(static) private(sigma, eps, growth, j, n_tot, n_act, imat) &
+    !$omp   shared(n, rate, flaw_start, bound, dmg3, mat, s, p_intact, flaw_eps, h, &
+    !$omp          crack_speed_fraction, crack_size_factor, flaw_count_exponent)
     do i = 1, n
       rate(i) = 0.0_dp
       n_tot = flaw_start(i + 1) - flaw_start(i)
@@ -123,7 +140,7 @@ contains
     real(dp), intent(inout) :: dmg3(n)
     real(dp), intent(in) :: dmg3_old(n), bound(n)
     integer(i4) :: i
-    !$omp parallel do schedule(static)
+    !$omp parallel do default(none) shared(n, dmg3, dmg3_old, bound) schedule(static)
     do i = 1, n
       dmg3(i) = max(dmg3_old(i), min(dmg3(i), bound(i)**(1.0_dp / 3.0_dp), 1.0_dp))
     end do

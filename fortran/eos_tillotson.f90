@@ -22,14 +22,22 @@
 !> regime (the hybrid includes the derivative of its weights), floored at
 !> cs_min_fraction * sqrt(A / rho0) where the cold-expanded curve is flat or p < 0 makes c_s^2 <= 0.
 !> u is floored at 0 inside the EoS so that omega >= 1.
+!>
+!> Two ways in: eos_evaluate(imat, ...) with the material table that a run loads (slots
+!> 1 .. max_materials), and tillotson_evaluate(mat, ...) with a record passed as an argument
+!> (tillotson_parameters), which touches no module state: stand-alone evaluations
+!> (pyexp.eos.tillotson) cannot change the table of a run between or during its calls.
 module eos_tillotson
   use kinds, only: dp, i4
   implicit none
   private
-  public :: max_materials, eos_set_material, eos_evaluate, eos_shear_modulus, eos_rho0, &
-            eos_bulk_modulus
+  public :: max_materials, n_material_values, tillotson_material, tillotson_parameters, &
+            tillotson_evaluate, eos_set_material, eos_evaluate, eos_material_values, &
+            eos_shear_modulus, eos_rho0, eos_bulk_modulus
 
   integer(i4), parameter :: max_materials = 8
+  !> the number of reals in a material record (eos_material_values)
+  integer(i4), parameter :: n_material_values = 13
 
   type :: tillotson_material
     real(dp) :: rho0 = 2700.0_dp      ! kg m^-3
@@ -51,15 +59,34 @@ module eos_tillotson
 
 contains
 
+  !> The material record of the given parameters (SI; cs_min_fraction in units of sqrt(A / rho0)).
+  pure function tillotson_parameters(rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta, &
+                                     shear_modulus, rho_min_cold, cs_min_fraction) result(mat)
+    real(dp), intent(in) :: rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta
+    real(dp), intent(in) :: shear_modulus, rho_min_cold, cs_min_fraction
+    type(tillotson_material) :: mat
+    mat = tillotson_material(rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta, &
+                             shear_modulus, rho_min_cold, cs_min_fraction * sqrt(bulk_a / rho0))
+  end function tillotson_parameters
+
   subroutine eos_set_material(imat, rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta, &
                               shear_modulus, rho_min_cold, cs_min_fraction)
     integer(i4), intent(in) :: imat
     real(dp), intent(in) :: rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta
     real(dp), intent(in) :: shear_modulus, rho_min_cold, cs_min_fraction
-    materials(imat) = tillotson_material(rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta, &
-                                         shear_modulus, rho_min_cold, &
-                                         cs_min_fraction * sqrt(bulk_a / rho0))
+    materials(imat) = tillotson_parameters(rho0, a, b, bulk_a, bulk_b, e0, e_iv, e_cv, alpha, beta, &
+                                           shear_modulus, rho_min_cold, cs_min_fraction)
   end subroutine eos_set_material
+
+  !> The record of slot imat as reals, in the order of tillotson_material (cs_min in m/s).
+  pure function eos_material_values(imat) result(values)
+    integer(i4), intent(in) :: imat
+    real(dp) :: values(n_material_values)
+    associate (mat => materials(imat))
+      values = [mat%rho0, mat%a, mat%b, mat%bulk_a, mat%bulk_b, mat%e0, mat%e_iv, mat%e_cv, &
+                mat%alpha, mat%beta, mat%shear_modulus, mat%rho_min_cold, mat%cs_min]
+    end associate
+  end function eos_material_values
 
   pure real(dp) function eos_shear_modulus(imat)
     integer(i4), intent(in) :: imat
@@ -124,31 +151,38 @@ contains
                                    - mat%b * rho * u / (omega * omega) * domega_du)
   end subroutine expanded_branch
 
-  !> Pressure p (Pa) and bulk sound speed cs (m/s) of material imat at density rho (kg m^-3) and
-  !> specific internal energy u (J/kg).
+  !> Pressure p (Pa) and bulk sound speed cs (m/s) of material imat of the table at density rho
+  !> (kg m^-3) and specific internal energy u (J/kg).
   pure elemental subroutine eos_evaluate(imat, rho, u, p, cs)
     integer(i4), intent(in) :: imat
     real(dp), intent(in) :: rho, u
     real(dp), intent(out) :: p, cs
+    call tillotson_evaluate(materials(imat), rho, u, p, cs)
+  end subroutine eos_evaluate
+
+  !> Pressure p (Pa) and bulk sound speed cs (m/s) of the material record mat at density rho
+  !> (kg m^-3) and specific internal energy u (J/kg).
+  pure elemental subroutine tillotson_evaluate(mat, rho, u, p, cs)
+    type(tillotson_material), intent(in) :: mat
+    real(dp), intent(in) :: rho, u
+    real(dp), intent(out) :: p, cs
     real(dp) :: uu, p_rho, p_u, pc, pc_rho, pc_u, pe, pe_rho, pe_u, w, c2
 
-    associate (mat => materials(imat))
-      uu = max(u, 0.0_dp)
-      if (rho >= mat%rho0 .or. uu <= mat%e_iv) then
-        call compressed_branch(mat, rho, uu, p, p_rho, p_u)
-      else if (uu >= mat%e_cv) then
-        call expanded_branch(mat, rho, uu, p, p_rho, p_u)
-      else
-        call compressed_branch(mat, rho, uu, pc, pc_rho, pc_u)
-        call expanded_branch(mat, rho, uu, pe, pe_rho, pe_u)
-        w = (uu - mat%e_iv) / (mat%e_cv - mat%e_iv)
-        p = w * pe + (1.0_dp - w) * pc
-        p_rho = w * pe_rho + (1.0_dp - w) * pc_rho
-        p_u = w * pe_u + (1.0_dp - w) * pc_u + (pe - pc) / (mat%e_cv - mat%e_iv)
-      end if
-      c2 = p_rho + p / (rho * rho) * p_u
-      cs = sqrt(max(c2, mat%cs_min * mat%cs_min))
-    end associate
-  end subroutine eos_evaluate
+    uu = max(u, 0.0_dp)
+    if (rho >= mat%rho0 .or. uu <= mat%e_iv) then
+      call compressed_branch(mat, rho, uu, p, p_rho, p_u)
+    else if (uu >= mat%e_cv) then
+      call expanded_branch(mat, rho, uu, p, p_rho, p_u)
+    else
+      call compressed_branch(mat, rho, uu, pc, pc_rho, pc_u)
+      call expanded_branch(mat, rho, uu, pe, pe_rho, pe_u)
+      w = (uu - mat%e_iv) / (mat%e_cv - mat%e_iv)
+      p = w * pe + (1.0_dp - w) * pc
+      p_rho = w * pe_rho + (1.0_dp - w) * pc_rho
+      p_u = w * pe_u + (1.0_dp - w) * pc_u + (pe - pc) / (mat%e_cv - mat%e_iv)
+    end if
+    c2 = p_rho + p / (rho * rho) * p_u
+    cs = sqrt(max(c2, mat%cs_min * mat%cs_min))
+  end subroutine tillotson_evaluate
 
 end module eos_tillotson

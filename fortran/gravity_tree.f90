@@ -24,6 +24,7 @@
 !> < 1e-7), so the particle loops contain no erf and vectorise.
 module gravity_tree
   use kinds, only: dp, i4, i8
+  use errors, only: err_none, err_allocation
   use constants, only: g_newton, pi, sqrt_pi
   use kernel, only: kernel_support, kernel_constants
   use omp_lib, only: omp_get_wtime
@@ -131,7 +132,8 @@ contains
     real(dp) :: dx(3), r, fq3, p, a(3), phi, qs, e, c
     integer(i4) :: i, j
     call kernel_constants(qs, e, c)
-    !$omp parallel do schedule(dynamic, 16) private(dx, r, fq3, p, a, phi, j)
+    !$omp parallel do default(none) schedule(dynamic, 16) private(dx, r, fq3, p, a, phi, j) &
+    !$omp   shared(n, x, m, h, qs, e, c, acc, pot)
     do i = 1, n
       a = 0.0_dp
       phi = 0.0_dp
@@ -140,7 +142,7 @@ contains
         dx = x(:, i) - x(:, j)
         r = sqrt(sum(dx * dx))
         call gravity_softening(r / h, qs, e, c, fq3, p)
-        a = a - g_newton * m(j) * fq3 / h**3 * dx
+        a = a - g_newton * m(j) * fq3 / h**3 * dx        ! Eq. (7)
         phi = phi - g_newton * m(j) * p / h
       end do
       acc(:, i) = a
@@ -150,15 +152,20 @@ contains
   end subroutine gravity_direct
 
   !> Tree gravity: accelerations (m s^-2) and potentials (J kg^-1, self-interaction excluded).
-  subroutine gravity_tree_accelerations(n, x, m, h, acc, pot)
+  !> ierr: err_none, or err_allocation (module errors) when the tree's arrays cannot be
+  !> allocated (acc and pot are then not computed).
+  subroutine gravity_tree_accelerations(n, x, m, h, acc, pot, ierr)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), m(n), h
     real(dp), intent(out) :: acc(3, n), pot(n)
+    integer(i4), intent(out) :: ierr
     real(dp) :: t0, t1
+    ierr = err_none
     call ensure_tables()
     if (n == 0) return
     t0 = omp_get_wtime()
-    call build_tree(n, x, m)
+    call build_tree(n, x, m, ierr)
+    if (ierr /= err_none) return
     t1 = omp_get_wtime()
     call walk_tree(n, h, acc, pot)
     gravity_tree_seconds = [t1 - t0, omp_get_wtime() - t1]
@@ -169,26 +176,35 @@ contains
   ! ---------------------------------------------------------------------------------------------
   ! Tree construction
 
-  subroutine build_tree(n, x, m)
+  subroutine build_tree(n, x, m, ierr)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), m(n)
+    integer(i4), intent(out) :: ierr
     real(dp) :: lo(3), hi(3), centre(3), half
     integer(i4) :: i, root
+    integer :: stat1, stat2
 
+    ierr = err_none
     if (allocated(perm)) then
-      if (size(perm) /= n) deallocate(perm, perm_tmp, xs, ms, leaves, node_com, node_mass, &
-                                      node_quad, node_bmax, node_child, node_nchild, node_lo, node_hi)
+      if (size(perm) /= n) call release_tree()
     end if
     if (.not. allocated(perm)) then
-      allocate(perm(n), perm_tmp(n), xs(3, n), ms(n), leaves(n))
+      ! perm last: it marks the whole set as allocated
+      allocate(perm_tmp(n), xs(3, n), ms(n), leaves(n), stat=stat1)
       allocate(node_com(3, 2 * n), node_mass(2 * n), node_quad(6, 2 * n), node_bmax(2 * n), &
-               node_child(8, 2 * n), node_nchild(2 * n), node_lo(2 * n), node_hi(2 * n))
+               node_child(8, 2 * n), node_nchild(2 * n), node_lo(2 * n), node_hi(2 * n), &
+               perm(n), stat=stat2)
+      if (stat1 /= 0 .or. stat2 /= 0) then
+        call release_tree()
+        ierr = err_allocation
+        return
+      end if
     end if
     lo = minval(x, dim=2)
     hi = maxval(x, dim=2)
     centre = 0.5_dp * (lo + hi)
     half = 0.5_dp * maxval(hi - lo) * (1.0_dp + 1.0e-12_dp) + tiny(1.0_dp)
-    !$omp parallel do schedule(static)
+    !$omp parallel do default(none) shared(n, perm) schedule(static)
     do i = 1, n
       perm(i) = i
     end do
@@ -196,12 +212,12 @@ contains
     n_nodes = 0
     n_leaves = 0
     root = new_node()
-    !$omp parallel
+    !$omp parallel default(none) shared(root, n, centre, half, x, m)
     !$omp single
     call build_node(root, 1, n, centre, half, 0, x, m)
     !$omp end single
     !$omp end parallel
-    !$omp parallel do schedule(static)
+    !$omp parallel do default(none) shared(n, xs, ms, x, m, perm) schedule(static)
     do i = 1, n
       xs(:, i) = x(:, perm(i))
       ms(i) = m(perm(i))
@@ -210,6 +226,24 @@ contains
     gravity_tree_stats(1) = n_nodes
     gravity_tree_stats(2) = n_leaves
   end subroutine build_tree
+
+  !> Deallocates the tree's arrays, each one that is allocated (after a failed allocation some
+  !> may be and others not).
+  subroutine release_tree()
+    if (allocated(perm)) deallocate(perm)
+    if (allocated(perm_tmp)) deallocate(perm_tmp)
+    if (allocated(xs)) deallocate(xs)
+    if (allocated(ms)) deallocate(ms)
+    if (allocated(leaves)) deallocate(leaves)
+    if (allocated(node_com)) deallocate(node_com)
+    if (allocated(node_mass)) deallocate(node_mass)
+    if (allocated(node_quad)) deallocate(node_quad)
+    if (allocated(node_bmax)) deallocate(node_bmax)
+    if (allocated(node_child)) deallocate(node_child)
+    if (allocated(node_nchild)) deallocate(node_nchild)
+    if (allocated(node_lo)) deallocate(node_lo)
+    if (allocated(node_hi)) deallocate(node_hi)
+  end subroutine release_tree
 
   integer(i4) function new_node() result(id)
     !$omp atomic capture
@@ -269,7 +303,7 @@ contains
         nchild = nchild + 1
         children(nchild) = id
         if (counts(k) > task_threshold) then
-          !$omp task firstprivate(id, p, k) shared(x, m, child_centre, counts, half, depth)
+          !$omp task default(none) firstprivate(id, p, k) shared(x, m, child_centre, counts, half, depth)
           call build_node(id, p, p + counts(k) - 1, child_centre(:, k), 0.5_dp * half, depth + 1, x, m)
           !$omp end task
         else
@@ -386,8 +420,10 @@ contains
     inv_h3 = inv_h**3
     pp_count = 0
     pn_count = 0
-    !$omp parallel private(stack, direct_lo, direct_hi, cell_id, ileaf, group, top, node, &
+    !$omp parallel default(none) private(stack, direct_lo, direct_hi, cell_id, ileaf, group, top, node, &
     !$omp   n_cells, n_direct, k, p, glo, ghi, gc, rg, d, dist, gmin, gmax) &
+    !$omp   shared(n_leaves, leaves, node_lo, node_hi, node_com, node_bmax, node_nchild, node_child, &
+    !$omp          xs, perm, opening_angle, q_h, inv_h, inv_h3, acc, pot) &
     !$omp   reduction(+:pp_count, pn_count)
     allocate(stack(8 * max_depth + 64), direct_lo(256), direct_hi(256), cell_id(1024))
     !$omp do schedule(dynamic, 4)
@@ -487,7 +523,7 @@ contains
         pq = merge(table_potential(idx) + w * (table_potential(idx + 1) - table_potential(idx)), &
                    rinv, s < q2max)
         ! the particle itself (r = 0) exerts no force (dx = 0); its potential is removed below
-        ax = ax - ms(j) * fq3 * dx
+        ax = ax - ms(j) * fq3 * dx                        ! Eq. (7), softened
         ay = ay - ms(j) * fq3 * dy
         az = az - ms(j) * fq3 * dz
         phi = phi - ms(j) * pq

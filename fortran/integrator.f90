@@ -38,6 +38,7 @@
 !> energy in 12 periods, while the longitudinal speed keeps it within 2 %.
 module integrator
   use kinds, only: dp, i4, i8
+  use errors, only: err_none, err_allocation
   use timers, only: timer_now, timer_add, t_neighbours, t_damage, t_plasticity, t_integration
   use kernel, only: kernel_support
   use neighbours, only: nbr_update
@@ -114,18 +115,19 @@ contains
     real(dp), intent(in) :: acc_i(3), grav_i(3), rate_i(3), elapsed
     real(dp) :: a(3)
     a = acc_i + external_acceleration
-    if (gravity_on) a = a + grav_i + rate_i * elapsed
+    if (gravity_on) a = a + grav_i + rate_i * elapsed     ! Eq. (2): the sum of g_ij (extrapolated)
     if (allocated(fixed)) then
       if (fixed(i)) a = 0.0_dp
     end if
   end function total_acceleration
 
-  !> Tree gravity at the current positions.
-  subroutine integrator_gravity(n, x, m, h, grav, pot)
+  !> Tree gravity at the current positions; ierr: a code of module errors.
+  subroutine integrator_gravity(n, x, m, h, grav, pot, ierr)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), m(n), h
     real(dp), intent(out) :: grav(3, n), pot(n)
-    call gravity_tree_accelerations(n, x, m, h, grav, pot)   ! timed by the gravity module
+    integer(i4), intent(out) :: ierr
+    call gravity_tree_accelerations(n, x, m, h, grav, pot, ierr)   ! timed by the gravity module
   end subroutine integrator_gravity
 
   !> Steps between gravity evaluations: gravity_every, or the accuracy control for steps of dt.
@@ -139,7 +141,7 @@ contains
       return
     end if
     g2max = 0.0_dp
-    !$omp parallel do reduction(max:g2max) schedule(static)
+    !$omp parallel do default(none) shared(n, grav) reduction(max:g2max) schedule(static)
     do i = 1, n
       g2max = max(g2max, sum(grav(:, i)**2))
     end do
@@ -160,14 +162,14 @@ contains
     integer(i4) :: i
     if (cfl_longitudinal) then
       c2max = 0.0_dp
-      !$omp parallel do reduction(max:c2max) schedule(static)
+      !$omp parallel do default(none) shared(n, cs, rho, mat) reduction(max:c2max) schedule(static)
       do i = 1, n
         c2max = max(c2max, cs(i) * cs(i) + 4.0_dp / 3.0_dp * eos_shear_modulus(mat(i)) / rho(i))
       end do
       !$omp end parallel do
-      dt = c_cfl * h / sqrt(c2max)
+      dt = c_cfl * h / sqrt(c2max)                  ! Eq. (A.3), P-wave speed
     else
-      dt = c_cfl * h / maxval(cs)
+      dt = c_cfl * h / maxval(cs)                   ! Eq. (A.3) as written
     end if
     if (dt_max > 0.0_dp) dt = min(dt, dt_max)
     if (t + dt > t_stop) dt = t_stop - t
@@ -177,9 +179,11 @@ contains
   !> and the damage bound of the active flaws (module damage).
   !> p_intact (the EoS pressure before Eq. 12) and damage_bound are kept in the state: the next
   !> step's predictor uses them, so a restart needs them.
+  !> ierr: err_none, or the neighbour search's error code (module errors); the derivatives are
+  !> then not computed.
   subroutine integrator_derivatives(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, &
                                     flaw_eps, p, p_intact, damage_bound, cs, acc, drho, du, ds, &
-                                    ddmg3, n_fallback, n_pairs, rebuilt)
+                                    ddmg3, n_fallback, n_pairs, rebuilt, ierr)
     integer(i4), intent(in) :: n, nflaw
     real(dp), intent(in) :: x(3, n), v(3, n), m(n), rho(n), u(n), s(6, n), h, dmg3(n)
     integer(i4), intent(in) :: mat(n), flaw_start(n + 1)
@@ -189,14 +193,21 @@ contains
     integer(i4), intent(out) :: n_fallback
     integer(i8), intent(out) :: n_pairs
     logical, intent(out) :: rebuilt
+    integer(i4), intent(out) :: ierr
     real(dp) :: t0
 
-    call ensure_work_arrays(n)
+    n_fallback = 0
+    n_pairs = 0
+    rebuilt = .false.
+    call ensure_work_arrays(n, ierr)
+    if (ierr /= err_none) return
     t0 = timer_now()
-    call nbr_update(n, x, kernel_support() * h, skin_factor * h, rebuilt)
+    call nbr_update(n, x, kernel_support() * h, skin_factor * h, rebuilt, ierr)
     call timer_add(t_neighbours, t0)
+    if (ierr /= err_none) return
     call sph_derivatives(n, x, v, m, rho, u, s, mat, h, dmg3, p, p_intact, cs, acc, drho, du, ds, &
-                         n_fallback, n_pairs)                 ! timed by module sph_solid
+                         n_fallback, n_pairs, ierr)           ! timed by module sph_solid
+    if (ierr /= err_none) return
     t0 = timer_now()
     call damage_rates(n, s, p_intact, mat, h, dmg3, flaw_start, nflaw, flaw_eps, ddmg3, damage_bound)
     call timer_add(t_damage, t0)
@@ -205,10 +216,12 @@ contains
   !> Advances at most max_steps steps, stopping when t reaches t_stop. On entry acc, drho, du, ds,
   !> p and cs hold the derivatives of the current state and, with gravity on, grav and pot the
   !> gravity of the last evaluation, gravity_age steps ago; on exit the same for the final state.
+  !> ierr /= err_none (module errors): the step in progress stopped half-way (after its
+  !> predictor), so the state is not to be continued; steps_done counts the completed steps.
   subroutine integrator_advance(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, flaw_eps, &
                                 p, p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, grav, pot, &
                                 grav_rate, gravity_age, gravity_elapsed, t, t_stop, max_steps, steps_done, dt_last, n_rebuilds, &
-                                n_fallback, n_pairs, n_gravity)
+                                n_fallback, n_pairs, n_gravity, ierr)
     integer(i4), intent(in) :: n, max_steps, nflaw
     real(dp), intent(inout) :: x(3, n), v(3, n), rho(n), u(n), s(6, n), dmg3(n)
     real(dp), intent(in) :: m(n), h, t_stop, flaw_eps(nflaw)
@@ -220,17 +233,19 @@ contains
     integer(i4), intent(out) :: steps_done, n_rebuilds, n_fallback, n_gravity
     integer(i8), intent(out) :: n_pairs
     real(dp), intent(out) :: dt_last
+    integer(i4), intent(out) :: ierr
     real(dp) :: dt
     integer(i4) :: step
     logical :: rebuilt, evaluate_gravity, last
 
-    call ensure_work_arrays(n)
     steps_done = 0
     n_rebuilds = 0
     n_fallback = 0
     n_pairs = 0
     n_gravity = 0
     dt_last = 0.0_dp
+    call ensure_work_arrays(n, ierr)
+    if (ierr /= err_none) return
     do step = 1, max_steps
       if (t >= t_stop) exit
       dt = integrator_time_step(n, cs, rho, mat, h, t, huge(1.0_dp))
@@ -242,7 +257,8 @@ contains
       call sph_step(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, flaw_eps, p, p_intact, &
                     damage_bound, cs, acc, drho, du, ds, ddmg3, grav, pot, grav_rate, &
                     gravity_elapsed, dt, &
-                    evaluate_gravity, n_fallback, n_pairs, rebuilt)
+                    evaluate_gravity, n_fallback, n_pairs, rebuilt, ierr)
+      if (ierr /= err_none) exit
       if (rebuilt) n_rebuilds = n_rebuilds + 1
       if (evaluate_gravity) then
         n_gravity = n_gravity + 1
@@ -262,10 +278,10 @@ contains
   !> One predictor-corrector step of dt (Appendix A); with gravity on, dv/dt = a_SPH + g(t) with
   !> g(t) = grav + grav_rate (t - t_last), t - t_last = elapsed at the start of the step; if
   !> evaluate_gravity the tree gives grav at the new positions before the corrector, and the rate
-  !> is updated from the two last evaluations.
+  !> is updated from the two last evaluations. ierr /= err_none: stopped before the corrector.
   subroutine sph_step(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, flaw_eps, p, &
                       p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, grav, pot, grav_rate, &
-                      elapsed, dt, evaluate_gravity, n_fallback, n_pairs, rebuilt)
+                      elapsed, dt, evaluate_gravity, n_fallback, n_pairs, rebuilt, ierr)
     integer(i4), intent(in) :: n, nflaw
     real(dp), intent(inout) :: x(3, n), v(3, n), rho(n), u(n), s(6, n), dmg3(n)
     real(dp), intent(in) :: m(n), h, dt, flaw_eps(nflaw)
@@ -279,21 +295,25 @@ contains
     integer(i4), intent(out) :: n_fallback
     integer(i8), intent(out) :: n_pairs
     logical, intent(out) :: rebuilt
+    integer(i4), intent(out) :: ierr
     real(dp) :: half_dt, t0, a(3), elapsed_new
     integer(i4) :: i, n_yielded
 
     t0 = timer_now()
-    !$omp parallel do schedule(static) private(a)
+    ! Eqs. (A.1) (positions) and (A.2) (the predictor q* = q^n + (dq/dt)^n dt)
+    !$omp parallel do default(none) schedule(static) private(a) &
+    !$omp   shared(n, acc, grav, grav_rate, elapsed, x, v, dt, rho, drho, u, du, s, ds, dmg3, ddmg3, &
+    !$omp          old_acc, old_drho, old_du, old_ds, old_ddmg3, dmg3_start)
     do i = 1, n
       a = total_acceleration(i, acc(:, i), grav(:, i), grav_rate(:, i), elapsed)
-      x(:, i) = x(:, i) + v(:, i) * dt + 0.5_dp * a * dt * dt
+      x(:, i) = x(:, i) + v(:, i) * dt + 0.5_dp * a * dt * dt           ! Eq. (A.1)
       old_acc(:, i) = a
       old_drho(i) = drho(i)
       old_du(i) = du(i)
       old_ds(:, i) = ds(:, i)
       old_ddmg3(i) = ddmg3(i)
       dmg3_start(i) = dmg3(i)
-      v(:, i) = v(:, i) + a * dt
+      v(:, i) = v(:, i) + a * dt                                        ! Eq. (A.2)
       rho(i) = rho(i) + drho(i) * dt
       u(i) = u(i) + du(i) * dt
       s(:, i) = s(:, i) + ds(:, i) * dt
@@ -311,13 +331,14 @@ contains
     elapsed_new = elapsed + dt
     if (evaluate_gravity) then
       ! the previous gravity parks in grav_rate while the tree fills grav: no third array
-      !$omp parallel do schedule(static)
+      !$omp parallel do default(none) shared(n, grav_rate, grav) schedule(static)
       do i = 1, n
         grav_rate(:, i) = grav(:, i)
       end do
       !$omp end parallel do
-      call integrator_gravity(n, x, m, h, grav, pot)
-      !$omp parallel do schedule(static)
+      call integrator_gravity(n, x, m, h, grav, pot, ierr)
+      if (ierr /= err_none) return
+      !$omp parallel do default(none) shared(n, grav_rate, grav, elapsed_new) schedule(static)
       do i = 1, n
         grav_rate(:, i) = (grav(:, i) - grav_rate(:, i)) / elapsed_new
       end do
@@ -326,14 +347,18 @@ contains
     end if
     call integrator_derivatives(n, x, v, m, rho, u, s, mat, h, dmg3, flaw_start, nflaw, flaw_eps, &
                                 p, p_intact, damage_bound, cs, acc, drho, du, ds, ddmg3, &
-                                n_fallback, n_pairs, rebuilt)
+                                n_fallback, n_pairs, rebuilt, ierr)
+    if (ierr /= err_none) return
 
     t0 = timer_now()
     half_dt = 0.5_dp * dt
-    !$omp parallel do schedule(static) private(a)
+    ! Eq. (A.1), the corrector, as q^{n+1} = q* + ((dq/dt)^{n+1} - (dq/dt)^n) dt / 2
+    !$omp parallel do default(none) schedule(static) private(a) &
+    !$omp   shared(n, acc, grav, grav_rate, elapsed_new, half_dt, v, rho, drho, u, du, s, ds, dmg3, &
+    !$omp          ddmg3, old_acc, old_drho, old_du, old_ds, old_ddmg3)
     do i = 1, n
       a = total_acceleration(i, acc(:, i), grav(:, i), grav_rate(:, i), elapsed_new)
-      v(:, i) = v(:, i) + (a - old_acc(:, i)) * half_dt
+      v(:, i) = v(:, i) + (a - old_acc(:, i)) * half_dt                 ! Eq. (A.1)
       rho(i) = rho(i) + (drho(i) - old_drho(i)) * half_dt
       u(i) = u(i) + (du(i) - old_du(i)) * half_dt
       s(:, i) = s(:, i) + (ds(:, i) - old_ds(:, i)) * half_dt
@@ -347,14 +372,30 @@ contains
     call timer_add(t_plasticity, t0)
   end subroutine sph_step
 
-  subroutine ensure_work_arrays(n)
+  !> The derivatives of the step's start, kept for the corrector; ierr: err_none or
+  !> err_allocation (module errors).
+  subroutine ensure_work_arrays(n, ierr)
     integer(i4), intent(in) :: n
+    integer(i4), intent(out) :: ierr
+    integer :: stat
+    ierr = err_none
     if (allocated(old_acc)) then
       if (size(old_acc, 2) == n) return
-      deallocate(old_acc, old_drho, old_du, old_ds, old_ddmg3, dmg3_start)
     end if
-    allocate(old_acc(3, n), old_drho(n), old_du(n), old_ds(6, n), old_ddmg3(n), &
-             dmg3_start(n))
+    ! one by one: after a failed allocation some of them may be allocated and others not
+    if (allocated(old_acc)) deallocate(old_acc)
+    if (allocated(old_drho)) deallocate(old_drho)
+    if (allocated(old_du)) deallocate(old_du)
+    if (allocated(old_ds)) deallocate(old_ds)
+    if (allocated(old_ddmg3)) deallocate(old_ddmg3)
+    if (allocated(dmg3_start)) deallocate(dmg3_start)
+    ! old_acc last: it marks the set as allocated
+    allocate(old_drho(n), old_du(n), old_ds(6, n), old_ddmg3(n), dmg3_start(n), old_acc(3, n), &
+             stat=stat)
+    if (stat /= 0) then
+      if (allocated(old_acc)) deallocate(old_acc)
+      ierr = err_allocation
+    end if
   end subroutine ensure_work_arrays
 
 end module integrator

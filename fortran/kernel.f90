@@ -56,7 +56,7 @@ contains
     if (s >= q_max * q_max) then
       w = 0.0_dp
     else
-      w = norm_c / h**3 * (exp(-s) - taper * (1.0_dp + q_max * q_max - s))
+      w = norm_c / h**3 * (exp(-s) - taper * (1.0_dp + q_max * q_max - s))   ! Eq. (5), tapered
     end if
   end function kernel_w
 
@@ -68,7 +68,7 @@ contains
     if (s >= q_max * q_max) then
       g = 0.0_dp
     else
-      g = -2.0_dp * norm_c / h**5 * (exp(-s) - taper)
+      g = -2.0_dp * norm_c / h**5 * (exp(-s) - taper)                         ! Eq. (5), d/dr
     end if
   end function kernel_grad_factor
 
@@ -80,6 +80,7 @@ contains
     if (q >= q_max) then
       f = 1.0_dp
     else
+      ! Eq. (7): m_hat_j / m_j, the kernel's mass inside r
       f = 4.0_dp * pi * norm_c * (0.25_dp * sqrt_pi * erf(q) - 0.5_dp * q * exp(-q * q) &
                                   - taper * ((1.0_dp + q_max * q_max) * q**3 / 3.0_dp - q**5 / 5.0_dp))
     end if

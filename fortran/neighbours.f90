@@ -17,12 +17,16 @@
 !> thread count. The lists stay valid while no particle has moved more than skin / 2 since the
 !> build: every pair closer than r_support is then listed.
 !> Lists are rebuilt only when that test fails, when N changes or when r_list grows.
+!> Failures (more list entries than the 32-bit offsets nbr_start can address, or an allocation
+!> that fails) return an error code of module errors and leave no lists (the next update
+!> rebuilds): the caller stops and reports it, the program goes on.
 module neighbours
   use kinds, only: dp, i4, i8
+  use errors, only: err_none, err_too_many_pairs, err_allocation
   implicit none
   private
   public :: nbr_update, nbr_build, nbr_invalidate, nbr_start, nbr_list, nbr_order, nbr_rank, &
-            nbr_total, nbr_builds
+            nbr_total, nbr_builds, nbr_set_entry_limit
 
   integer(i4), allocatable, protected :: nbr_start(:)   ! (n + 1): list at position p is nbr_start(p):nbr_start(p+1)-1
   integer(i4), allocatable, protected :: nbr_list(:)    ! neighbour positions, by original index within each list
@@ -35,6 +39,11 @@ module neighbours
   real(dp), save :: r_list_built = -1.0_dp
   integer(i4), save :: n_built = -1
 
+  ! the most list entries: the offsets nbr_start(p) <= entries + 1 are 32-bit integers.
+  ! Lowered only by tests (nbr_set_entry_limit), to exercise the error path.
+  integer(i8), parameter :: entry_limit_default = int(huge(1_i4), i8) - 1_i8
+  integer(i8), save :: entry_limit = entry_limit_default
+
   integer(i8), parameter :: bits_per_axis = 21_i8
   integer(i8), parameter :: cells_per_axis = 2_i8**bits_per_axis
 
@@ -44,20 +53,33 @@ contains
     n_built = -1
   end subroutine nbr_invalidate
 
+  !> The most list entries a build may hold; limit <= 0 restores the default (2**31 - 2, what
+  !> the 32-bit offsets address). For tests of the error path only.
+  subroutine nbr_set_entry_limit(limit)
+    integer(i8), intent(in) :: limit
+    if (limit > 0_i8) then
+      entry_limit = min(limit, entry_limit_default)
+    else
+      entry_limit = entry_limit_default
+    end if
+  end subroutine nbr_set_entry_limit
+
   !> Rebuilds the lists if needed for search radius r_support with the given skin; returns whether
-  !> it rebuilt.
-  subroutine nbr_update(n, x, r_support, skin, rebuilt)
+  !> it rebuilt, and ierr (module errors) from the build.
+  subroutine nbr_update(n, x, r_support, skin, rebuilt, ierr)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), r_support, skin
     logical, intent(out) :: rebuilt
+    integer(i4), intent(out) :: ierr
     real(dp) :: max_d2
     integer(i4) :: i
 
     rebuilt = .true.
+    ierr = err_none
     ! lists built with r_list_built stay valid for r_support + skin <= r_list_built
     if (n == n_built .and. r_support + skin <= r_list_built * (1.0_dp + 1.0e-12_dp)) then
       max_d2 = 0.0_dp
-      !$omp parallel do reduction(max:max_d2) schedule(static)
+      !$omp parallel do default(none) shared(n, x, x_built) reduction(max:max_d2) schedule(static)
       do i = 1, n
         max_d2 = max(max_d2, sum((x(:, i) - x_built(:, i))**2))
       end do
@@ -67,13 +89,15 @@ contains
         return
       end if
     end if
-    call nbr_build(n, x, r_support + skin)
+    call nbr_build(n, x, r_support + skin, ierr)
   end subroutine nbr_update
 
   !> Builds the lists of all pairs closer than r_list, stored in the space-filling order.
-  subroutine nbr_build(n, x, r_list)
+  !> ierr: err_none, or err_too_many_pairs / err_allocation with no lists left (n_built = -1).
+  subroutine nbr_build(n, x, r_list, ierr)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), r_list
+    integer(i4), intent(out) :: ierr
     integer(i8), allocatable :: key(:), cell_key(:)
     integer(i4), allocatable :: cell_first(:), counts(:), buffer(:), spare(:)
     integer(i4) :: run_start(28)
@@ -84,13 +108,21 @@ contains
     integer(i4) :: i, ncell, icell, jc, ip, jj, cx, cy, cz, fill, pos, r, nrange, max_count
     integer(i4) :: range_first(27), range_last(27), found_cells(27)
     integer(i8) :: total
+    integer :: stat
 
-    if (allocated(nbr_start)) deallocate(nbr_start, nbr_order, nbr_rank)
-    allocate(nbr_start(n + 1), nbr_order(n), nbr_rank(n))
+    ierr = err_none
+    n_built = -1
+    ! one by one: after a failed allocation some of them may be allocated and others not
+    if (allocated(nbr_start)) deallocate(nbr_start)
+    if (allocated(nbr_order)) deallocate(nbr_order)
+    if (allocated(nbr_rank)) deallocate(nbr_rank)
     if (allocated(x_built)) deallocate(x_built)
-    allocate(x_built(3, n))
+    allocate(nbr_start(n + 1), nbr_order(n), nbr_rank(n), x_built(3, n), stat=stat)
+    if (stat /= 0) then
+      call fail(err_allocation)
+      return
+    end if
     x_built = x
-    n_built = n
     r_list_built = r_list
     nbr_builds = nbr_builds + 1
     do i = 1, n
@@ -102,6 +134,7 @@ contains
       nbr_total = 0
       if (allocated(nbr_list)) deallocate(nbr_list)
       allocate(nbr_list(0))
+      n_built = n
       return
     end if
 
@@ -122,16 +155,19 @@ contains
     end do
     r2max = r_list * r_list
 
-    allocate(key(n))
-    !$omp parallel do private(c) schedule(static)
+    allocate(key(n), xs(3, n), counts(n), stat=stat)
+    if (stat /= 0) then
+      call fail(err_allocation)
+      return
+    end if
+    !$omp parallel do default(none) shared(n, x, xmin, cell, key) private(c) schedule(static)
     do i = 1, n
       c = int((x(:, i) - xmin) / cell, i8) + 1_i8   ! +1 so that c - 1 >= 0 is a valid neighbour
       key(i) = morton_key(c)
     end do
     !$omp end parallel do
     call radix_sort(n, key, nbr_order)
-    allocate(xs(3, n))
-    !$omp parallel do schedule(static)
+    !$omp parallel do default(none) shared(n, nbr_rank, nbr_order, xs, x) schedule(static)
     do ip = 1, n
       nbr_rank(nbr_order(ip)) = ip
       xs(:, ip) = x(:, nbr_order(ip))
@@ -143,7 +179,11 @@ contains
     do ip = 2, n
       if (key(ip) /= key(ip - 1)) ncell = ncell + 1
     end do
-    allocate(cell_key(ncell), cell_first(ncell + 1))
+    allocate(cell_key(ncell), cell_first(ncell + 1), stat=stat)
+    if (stat /= 0) then
+      call fail(err_allocation)
+      return
+    end if
     icell = 1
     cell_key(1) = key(1)
     cell_first(1) = 1
@@ -159,11 +199,13 @@ contains
     ! pass 1 counts, pass 2 fills; identical loops. Lists are filled with the neighbours'
     ! original indices, sorted, and only then turned into positions, so that every sum over a
     ! list runs in the order of the original indices whatever the space-filling order.
-    allocate(counts(n))
     max_count = 0
     do fill = 0, 1
-      !$omp parallel private(ip, c, jc, jj, d2, cx, cy, cz, nrange, range_first, range_last, r, &
-      !$omp                  found, found_cells, pos, xi, buffer, spare, run_start, sorted_in_spare)
+      !$omp parallel default(none) &
+      !$omp   shared(fill, max_count, ncell, x, xmin, cell, cell_key, cell_first, xs, r2max, counts, &
+      !$omp          nbr_order, nbr_rank, nbr_start, nbr_list) &
+      !$omp   private(ip, c, jc, jj, d2, cx, cy, cz, nrange, range_first, range_last, r, &
+      !$omp           found, found_cells, pos, xi, buffer, spare, run_start, sorted_in_spare)
       if (fill == 1) allocate(buffer(max_count + 1), spare(max_count + 1))
       !$omp do schedule(dynamic, 16)
       do icell = 1, ncell
@@ -233,7 +275,10 @@ contains
           total = total + counts(ip)
           max_count = max(max_count, counts(ip))
         end do
-        if (total + 1 > huge(1_i4)) error stop 'neighbours: more than 2**31 pairs'
+        if (total > entry_limit) then
+          call fail(err_too_many_pairs)
+          return
+        end if
         nbr_start(n + 1) = int(total, i4) + 1
         nbr_total = total
         if (allocated(nbr_list)) then
@@ -241,9 +286,28 @@ contains
         end if
         ! 1/64 slack: later builds with slightly longer lists reuse the array (the lists are
         ! the largest array of a run, ~0.6 kB per particle)
-        if (.not. allocated(nbr_list)) allocate(nbr_list(max(total + total / 64, 1_i8)))
+        if (.not. allocated(nbr_list)) then
+          allocate(nbr_list(max(total + total / 64, 1_i8)), stat=stat)
+          if (stat /= 0) then
+            call fail(err_allocation)
+            return
+          end if
+        end if
       end if
     end do
+    n_built = n
+
+  contains
+
+    !> Leaves no lists (so that the next update rebuilds) and returns code.
+    subroutine fail(code)
+      integer(i4), intent(in) :: code
+      ierr = code
+      n_built = -1
+      nbr_total = 0
+      if (allocated(nbr_start)) nbr_start = 1
+    end subroutine fail
+
   end subroutine nbr_build
 
   !> Morton (Z-order) key of non-negative cell coordinates below 2^21: their bits interleaved,

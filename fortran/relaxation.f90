@@ -20,6 +20,7 @@
 !> radius at the build, when the original was inside the box).
 module relaxation
   use kinds, only: dp, i4, i8
+  use errors, only: err_none
   use kernel, only: kernel_support, kernel_w, kernel_grad_factor
   use neighbours, only: nbr_build, nbr_invalidate, nbr_start, nbr_list, nbr_order, nbr_rank
   implicit none
@@ -37,11 +38,14 @@ contains
   !> between calls. Returns each particle's density after the last step and the relative standard
   !> deviation of the densities. Each call starts with a fresh build and ends by invalidating the
   !> lists, so relaxation and the SPH integrator never see each other's lists.
-  subroutine relax_periodic(n, x, v, m, h, box, c, dt, damping, skin, nsteps, rho, rel_std)
+  !> ierr: err_none, or the neighbour search's error code (module errors), rho and rel_std then
+  !> undefined.
+  subroutine relax_periodic(n, x, v, m, h, box, c, dt, damping, skin, nsteps, rho, rel_std, ierr)
     integer(i4), intent(in) :: n, nsteps
     real(dp), intent(inout) :: x(3, n), v(3, n)
     real(dp), intent(in) :: m(n), h, box, c, dt, damping, skin
     real(dp), intent(out) :: rho(n), rel_std
+    integer(i4), intent(out) :: ierr
     real(dp), allocatable :: xa(:, :), rho_all(:), acc(:, :)
     real(dp) :: r_support, d(3), r2, g, w0, mean, max_d2, c2, keep
     integer(i4) :: step, i, ip, jj, j, n_all, ng
@@ -51,20 +55,23 @@ contains
     c2 = c * c
     keep = 1.0_dp - damping
     allocate(acc(3, n))
+    rel_std = huge(1.0_dp)
     call rebuild()
+    if (ierr /= err_none) return
     ng = size(ghost_of)
     n_all = n + ng
     allocate(xa(3, n_all), rho_all(n_all))
 
     do step = 1, nsteps
       max_d2 = 0.0_dp
-      !$omp parallel do reduction(max:max_d2) schedule(static)
+      !$omp parallel do default(none) shared(n, x, x_at_build) reduction(max:max_d2) schedule(static)
       do i = 1, n
         max_d2 = max(max_d2, sum((x(:, i) - x_at_build(:, i))**2))
       end do
       !$omp end parallel do
       if (max_d2 > (0.5_dp * skin)**2) then
         call rebuild()
+        if (ierr /= err_none) return
         ng = size(ghost_of)
         n_all = n + ng
         deallocate(xa, rho_all)
@@ -73,7 +80,8 @@ contains
       call place(n, x, ng, xa)
 
       ! lists are stored by position in the space-filling order (module neighbours)
-      !$omp parallel do private(ip, jj, j, d, r2) schedule(static)
+      !$omp parallel do default(none) private(ip, jj, j, d, r2) schedule(static) &
+      !$omp   shared(n, nbr_rank, nbr_start, nbr_list, nbr_order, rho_all, m, w0, xa, h)
       do i = 1, n
         ip = nbr_rank(i)
         rho_all(i) = m(i) * w0
@@ -89,7 +97,9 @@ contains
         rho_all(n + j) = rho_all(ghost_of(j))
       end do
 
-      !$omp parallel do private(ip, jj, j, d, r2, g) schedule(static)
+      !$omp parallel do default(none) private(ip, jj, j, d, r2, g) schedule(static) &
+      !$omp   shared(n, nbr_rank, nbr_start, nbr_list, nbr_order, acc, xa, h, c2, m, rho_all, v, x, &
+      !$omp          keep, dt)
       do i = 1, n
         ip = nbr_rank(i)
         acc(:, i) = 0.0_dp
@@ -155,7 +165,11 @@ contains
       end do
       allocate(xall(3, n + count_g))
       call place(n, x, count_g, xall)
-      call nbr_build(n + count_g, xall, r_list)
+      call nbr_build(n + count_g, xall, r_list, ierr)
+      if (ierr /= err_none) then
+        call nbr_invalidate()
+        return
+      end if
       if (allocated(x_at_build)) deallocate(x_at_build)
       x_at_build = x
     end subroutine rebuild
@@ -169,7 +183,7 @@ contains
     real(dp), intent(out) :: xa(3, n + ng)
     integer(i4) :: k
     xa(:, 1:n) = x
-    !$omp parallel do schedule(static)
+    !$omp parallel do default(none) shared(n, ng, x, xa, ghost_of, ghost_shift) schedule(static)
     do k = 1, ng
       xa(:, n + k) = x(:, ghost_of(k)) + ghost_shift(:, k)
     end do

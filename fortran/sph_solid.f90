@@ -7,6 +7,7 @@
 !>                                          + (1/rho_i) S_i : sum_j (m_j/rho_j) (v_j - v_i) (x) grad_i W_ij
 !>            (the paper's symmetrised deviatoric term with S_i / (rho_i rho_j), rewritten)
 !>   Eq. (4)  sigma = -p I + S
+!>   Eq. (5)  the Gaussian kernel (module kernel; its gradient is written out in the pair loop)
 !>   Eq. (6)  Monaghan artificial viscosity, alpha_vis = 1, beta_vis = 2, eps_vis = 0.01
 !>   Eqs. (8)-(10) Hooke's law with the Jaumann rotation terms,
 !>            dS/dt = 2 mu_shear (eps - tr(eps)/3 I) + S R^T + R S
@@ -20,13 +21,17 @@
 !> particles, particles with one or two neighbours, thin filaments) L_i = I: the uncorrected SPH
 !> gradient, which is bounded. Such particles are counted and reported.
 !>
+!>   Eq. (12) the pressure of Eqs. (2)-(3) is the damage-relieved p_d (damage_relieved_pressure of
+!>            module damage)
 !> Stress is stored as six components per particle: xx, yy, zz, xy, xz, yz.
 !> Every particle's derivatives are summed over its own (index-sorted) neighbour list, so the
 !> result does not depend on the number of threads.
 module sph_solid
   use kinds, only: dp, i4, i8
+  use errors, only: err_none, err_allocation
   use kernel, only: kernel_support, kernel_constants
   use eos_tillotson, only: eos_evaluate, eos_shear_modulus
+  use damage, only: damage_relieved_pressure
   use neighbours, only: nbr_start, nbr_list, nbr_order
   use timers, only: timer_now, timer_add, t_sph_setup, t_sph_pairs
   implicit none
@@ -65,15 +70,17 @@ contains
   !> particles that fell back to L = I, the number of kernel-support pairs, and optionally the
   !> corrected velocity gradient gradv(a, b, i) = d v^a / d x^b.
   !> dmg3: D^(1/3); p returns the damage-relieved pressure p_d of Eq. (12) (used in Eqs. 2 and 3),
-  !> p_intact the EoS pressure before the relief.
+  !> p_intact the EoS pressure before the relief. ierr: err_none, or err_allocation (module
+  !> errors) when the per-particle records cannot be allocated (nothing is computed then).
   subroutine sph_derivatives(n, x, v, m, rho, u, s, mat, h, dmg3, p, p_intact, cs, acc, drho, du, &
-                             ds, n_fallback, n_pairs, gradv)
+                             ds, n_fallback, n_pairs, ierr, gradv)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), v(3, n), m(n), rho(n), u(n), s(6, n), h, dmg3(n)
     integer(i4), intent(in) :: mat(n)
     real(dp), intent(out) :: p(n), p_intact(n), cs(n), acc(3, n), drho(n), du(n), ds(6, n)
     integer(i4), intent(out) :: n_fallback
     integer(i8), intent(out) :: n_pairs
+    integer(i4), intent(out) :: ierr
     real(dp), intent(out), optional :: gradv(3, 3, n)
 
     real(dp) :: rsup2, xi(3), vi(3), r2, g, vol, vg, q_sup, taper, norm_c, inv_h2, grad_norm
@@ -87,24 +94,30 @@ contains
     integer(i4), allocatable :: j_in(:), inside(:)
     real(dp) :: t0
     logical :: ok
+    integer :: stat
 
     t0 = timer_now()
     rsup2 = (kernel_support() * h)**2
+    ierr = err_none
+    n_fallback = 0
+    n_pairs = 0
 
     if (allocated(rec)) then
       if (size(rec, 2) /= n) deallocate(rec)
     end if
-    if (.not. allocated(rec)) allocate(rec(record_size, n))
-    !$omp parallel do schedule(static) private(i)
+    if (.not. allocated(rec)) then
+      allocate(rec(record_size, n), stat=stat)
+      if (stat /= 0) then
+        ierr = err_allocation
+        return
+      end if
+    end if
+    !$omp parallel do default(none) schedule(static) private(i) &
+    !$omp   shared(n, nbr_order, mat, rho, u, p_intact, cs, p, dmg3, rec, x, v, m, s)
     do ip = 1, n
       i = nbr_order(ip)
       call eos_evaluate(mat(i), rho(i), u(i), p_intact(i), cs(i))
-      ! Eq. (12): damage relieves tension only
-      if (p_intact(i) < 0.0_dp) then
-        p(i) = (1.0_dp - dmg3(i)**3) * p_intact(i)
-      else
-        p(i) = p_intact(i)
-      end if
+      p(i) = damage_relieved_pressure(p_intact(i), dmg3(i))        ! Eq. (12)
       rec(r_x:r_x + 2, ip) = x(:, i)
       rec(r_v:r_v + 2, ip) = v(:, i)
       rec(r_vol, ip) = m(i) / rho(i)
@@ -116,10 +129,8 @@ contains
     !$omp end parallel do
 
     call timer_add(t_sph_setup, t0)
-    n_fallback = 0
-    n_pairs = 0
     max_list = 0
-    !$omp parallel do schedule(static) reduction(max:max_list)
+    !$omp parallel do default(none) shared(n, nbr_start) schedule(static) reduction(max:max_list)
     do ip = 1, n
       max_list = max(max_list, nbr_start(ip + 1) - nbr_start(ip))
     end do
@@ -129,7 +140,13 @@ contains
     grad_norm = -2.0_dp * norm_c / h**5
     eps_h2 = eps_vis * h * h
 
-    !$omp parallel private(j_in, inside, k0, n_list, n_padded, xi, vi, rhoi, csi, pi_r, si, &
+    ! default(none): every variable of the pair pass is named here, so a temporary added to the
+    ! loop without a clause is a compile error instead of a race
+    !$omp parallel default(none) &
+    !$omp   shared(n, max_list, nbr_order, nbr_start, nbr_list, rec, rsup2, inv_h2, grad_norm, &
+    !$omp          taper, eps_h2, h, alpha_vis, beta_vis, acc, drho, du, ds, gradv, mat, s, &
+    !$omp          n_fallback, n_pairs) &
+    !$omp   private(j_in, inside, k0, n_list, n_padded, xi, vi, rhoi, csi, pi_r, si, &
     !$omp   m11, m22, m33, m12, m13, m23, a11, a12, a13, a21, a22, a23, a31, a32, a33, &
     !$omp   ax, ay, az, dui, dx1, dx2, dx3, dv1, dv2, dv3, gw1, gw2, gw3, r2, g, vol, mj, rhoj, vg, &
     !$omp   vdx, muij, pij, pfac, d1, d2, inv_d12, sj1, sj2, sj3, sj4, sj5, sj6, n_in, &
@@ -194,7 +211,7 @@ contains
         ! grad_i W_ij = g (x_i - x_j): kernel_grad_factor of module kernel written out, because
         ! calling a SIMD clone of it from here cost 7 % of the pass (A/B); tests/test_sph.py
         ! checks the pair force against the kernel module's gradient
-        g = grad_norm * (exp(-r2 * inv_h2) - taper)
+        g = grad_norm * (exp(-r2 * inv_h2) - taper)                      ! Eq. (5), tapered
         gw1 = g * dx1
         gw2 = g * dx2
         gw3 = g * dx3
@@ -230,8 +247,8 @@ contains
         d1 = r2 + eps_h2
         d2 = 0.5_dp * (rhoi + rhoj)
         inv_d12 = 1.0_dp / (d1 * d2)
-        muij = h * min(vdx, 0.0_dp) * d2 * inv_d12
-        pij = muij * (-alpha_vis * 0.5_dp * (csi + rec(r_cs, j)) + beta_vis * muij) * d1 * inv_d12
+        muij = h * min(vdx, 0.0_dp) * d2 * inv_d12                                       ! Eq. (6)
+        pij = muij * (-alpha_vis * 0.5_dp * (csi + rec(r_cs, j)) + beta_vis * muij) * d1 * inv_d12 ! Eq. (6)
         pfac = pi_r + rec(r_p, j) + pij
         sj1 = rec(r_s, j)
         sj2 = rec(r_s + 1, j)
@@ -239,13 +256,15 @@ contains
         sj4 = rec(r_s + 3, j)
         sj5 = rec(r_s + 4, j)
         sj6 = rec(r_s + 5, j)
+        ! Eq. (2), with the stress of
+        ! Eq. (4), sigma / rho^2 = S / rho^2 - p / rho^2 (the records hold both parts)
         ax = ax + mj * ((si(1, 1) + sj1) * gw1 + (si(1, 2) + sj4) * gw2 + (si(1, 3) + sj5) * gw3 &
                         - pfac * gw1)
         ay = ay + mj * ((si(2, 1) + sj4) * gw1 + (si(2, 2) + sj2) * gw2 + (si(2, 3) + sj6) * gw3 &
                         - pfac * gw2)
         az = az + mj * ((si(3, 1) + sj5) * gw1 + (si(3, 2) + sj6) * gw2 + (si(3, 3) + sj3) * gw3 &
                         - pfac * gw3)
-        dui = dui - 0.5_dp * mj * pfac * (dv1 * gw1 + dv2 * gw2 + dv3 * gw3)
+        dui = dui - 0.5_dp * mj * pfac * (dv1 * gw1 + dv2 * gw2 + dv3 * gw3)            ! Eq. (3)
       end do
       msum(:, 1) = [m11, m12, m13]
       msum(:, 2) = [m12, m22, m23]
@@ -255,16 +274,16 @@ contains
       asum(:, 3) = [a13, a23, a33]
 
       acc(:, i) = [ax, ay, az]
-      drho(i) = -rhoi * (asum(1, 1) + asum(2, 2) + asum(3, 3))
+      drho(i) = -rhoi * (asum(1, 1) + asum(2, 2) + asum(3, 3))                     ! Eq. (1)
       ! deviatoric heating, (1/rho_i) S_i : A (si already holds S_i / rho_i^2)
-      du(i) = dui + rhoi * sum(si * asum)
+      du(i) = dui + rhoi * sum(si * asum)                                          ! Eq. (3)
 
-      call bonet_lok_inverse(msum, lmat, ok)
+      call bonet_lok_inverse(msum, lmat, ok)                                       ! Eq. (11)
       if (.not. ok) n_fallback = n_fallback + 1
-      grad = matmul(asum, lmat)               ! L symmetric: A L^T = A L
+      grad = matmul(asum, lmat)               ! Eq. (11); L symmetric: A L^T = A L
       if (present(gradv)) gradv(:, :, i) = grad
-      strain = 0.5_dp * (grad + transpose(grad))
-      rot = 0.5_dp * (grad - transpose(grad))
+      strain = 0.5_dp * (grad + transpose(grad))                                   ! Eq. (9)
+      rot = 0.5_dp * (grad - transpose(grad))                                      ! Eq. (10)
       trace = strain(1, 1) + strain(2, 2) + strain(3, 3)
       shear = eos_shear_modulus(mat(i))
       call unpack_symmetric(s(:, i), si)      ! S_i itself for Hooke's law
@@ -272,7 +291,7 @@ contains
       do a = 1, 3
         strain(a, a) = strain(a, a) - trace / 3.0_dp
       end do
-      dsm = dsm + 2.0_dp * shear * strain
+      dsm = dsm + 2.0_dp * shear * strain                                          ! Eq. (8)
       ds(:, i) = [dsm(1, 1), dsm(2, 2), dsm(3, 3), dsm(1, 2), dsm(1, 3), dsm(2, 3)]
     end do
     !$omp end do
@@ -289,14 +308,10 @@ contains
     real(dp), intent(out) :: p(n), p_intact(n)
     real(dp) :: cs
     integer(i4) :: i
-    !$omp parallel do schedule(static) private(cs)
+    !$omp parallel do default(none) schedule(static) private(cs) shared(n, mat, rho, u, p_intact, p, dmg3)
     do i = 1, n
       call eos_evaluate(mat(i), rho(i), u(i), p_intact(i), cs)
-      if (p_intact(i) < 0.0_dp) then
-        p(i) = (1.0_dp - dmg3(i)**3) * p_intact(i)
-      else
-        p(i) = p_intact(i)
-      end if
+      p(i) = damage_relieved_pressure(p_intact(i), dmg3(i))        ! Eq. (12)
     end do
     !$omp end parallel do
   end subroutine sph_pressures

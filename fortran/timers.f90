@@ -6,7 +6,7 @@ module timers
   use omp_lib, only: omp_get_wtime
   implicit none
   private
-  public :: timer_add, timer_reset, timer_now, timer_seconds, n_timers
+  public :: timer_add, timer_reset, timer_now, timer_seconds, n_timers, timer_names
   public :: t_neighbours, t_sph_setup, t_sph_pairs, t_damage, t_plasticity, t_integration, &
             t_gravity_build, t_gravity_walk
 
@@ -19,6 +19,10 @@ module timers
   integer(i4), parameter :: t_gravity_build = 7  ! tree build
   integer(i4), parameter :: t_gravity_walk = 8   ! tree walk
   integer(i4), parameter :: n_timers = 8
+  !> the names of the slots above, in slot order: pyexp.sph.PHASES is checked against them
+  character(len=16), parameter :: timer_names(n_timers) = [character(len=16) :: &
+    "neighbours", "sph_setup", "sph_pairs", "damage", "plasticity", "integration", &
+    "gravity_build", "gravity_walk"]
 
   real(dp), save :: timer_seconds(n_timers) = 0.0_dp
 

@@ -3,6 +3,12 @@
 ``tillotson(rho, u, material) -> (p, cs)``: pressure (Pa) and bulk sound speed (m/s) for
 density rho (kg/m^3) and specific internal energy u (J/kg). Formulas, regimes and the treatment of
 the cold expanded state are documented in ``fortran/eos_tillotson.f90``.
+``damage_relieved_pressure(p, dmg3) -> p_d``: Eq. (12), the same Fortran function the SPH
+pressures use (``fortran/damage.f90``).
+
+The material's parameters are passed to the kernel with each call (``api.eos_parameters``):
+nothing is written into the Fortran material table, so an evaluation between (or beside) the
+calls of a run leaves the run's materials as they were.
 """
 
 from __future__ import annotations
@@ -11,9 +17,7 @@ import numpy as np
 
 from .materials import Material
 
-__all__ = ["tillotson"]
-
-_SCRATCH_SLOT = 8  # the last Fortran material slot, reserved for stand-alone EoS calls
+__all__ = ["tillotson", "damage_relieved_pressure"]
 
 
 def tillotson(rho, u, material: Material):
@@ -30,7 +34,18 @@ def tillotson(rho, u, material: Material):
     shape = rho_a.shape
     rho_f = np.ascontiguousarray(rho_a.ravel())
     u_f = np.ascontiguousarray(u_a.ravel())
-    sph.load_material(_SCRATCH_SLOT, material)
-    mat = np.full(rho_f.size, _SCRATCH_SLOT, dtype=np.int32)
-    p, cs = sph.kernels().eos(rho_f, u_f, mat)
+    p, cs = sph.kernels().eos_parameters(rho_f, u_f, *material.tillotson_parameters())
     return p.reshape(shape), cs.reshape(shape)
+
+
+def damage_relieved_pressure(p, dmg3):
+    """Eq. (12): (1 - D) p where p < 0, p elsewhere, for pressures ``p`` (Pa) and the integrated
+    damage ``dmg3`` = D^(1/3) (``ParticleState.dmg3``), broadcast together: the numbers of the
+    SPH kernels, bit for bit (D is formed inside the Fortran expression, ``fortran/damage.f90``)."""
+    from . import sph
+
+    p_a, d_a = np.broadcast_arrays(np.asarray(p, dtype=np.float64), np.asarray(dmg3, dtype=np.float64))
+    shape = p_a.shape
+    p_d = sph.kernels().relieved_pressure(np.ascontiguousarray(p_a.ravel()),
+                                          np.ascontiguousarray(d_a.ravel()))
+    return p_d.reshape(shape)

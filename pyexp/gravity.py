@@ -40,10 +40,10 @@ def tree(x, m, h, theta: float = 0.5, leaf_size: int = 16, kernel_support: float
     k = sph.kernels()
     k.set_kernel_support(kernel_support)
     k.set_gravity(0, float(theta), int(leaf_size), 1, 1, 1.0)
-    acc, pot, stats, seconds = k.gravity(x.T, m, h, 1)
-    info = {"nodes": int(stats[0]), "leaves": int(stats[1]), "particle_particle": int(stats[2]),
-            "particle_node": int(stats[3]), "build_seconds": float(seconds[0]),
-            "walk_seconds": float(seconds[1])}
+    acc, pot, stats, seconds, ierr = k.gravity(x.T, m, h, 1)
+    sph._raise_on_error(ierr, "gravity", f"{x.shape[0]} particles")
+    info = sph._named(sph.GRAVITY_STATS, stats)
+    info.update(build_seconds=float(seconds[0]), walk_seconds=float(seconds[1]))
     return np.ascontiguousarray(acc.T), pot, info
 
 
@@ -57,7 +57,8 @@ def direct(x, m, h, kernel_support: float = 3.0):
     x, m, h = _inputs(x, m, h)
     k = sph.kernels()
     k.set_kernel_support(kernel_support)
-    acc, pot, _, _ = k.gravity(x.T, m, h, 0)
+    acc, pot, _, _, ierr = k.gravity(x.T, m, h, 0)
+    sph._raise_on_error(ierr, "gravity", f"{x.shape[0]} particles")
     return np.ascontiguousarray(acc.T), pot
 
 

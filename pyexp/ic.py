@@ -199,8 +199,13 @@ def relax_periodic_cube(n_cube: int, box: float, h: float, seed: int,
     try:
         while steps < relaxation.max_steps:
             chunk = min(relaxation.steps_per_call, relaxation.max_steps - steps)
-            rel_std = float(k.relax_periodic_steps(x.T, v.T, m, h, box, c, dt, damping,
-                                                   relaxation.skin * h, chunk, rho))
+            rel_std, ierr = k.relax_periodic_steps(x.T, v.T, m, h, box, c, dt, damping,
+                                                   relaxation.skin * h, chunk, rho)
+            if int(ierr) != 0:
+                from .sph import KernelError  # noqa: PLC0415  (only on this error path)
+
+                raise KernelError(int(ierr), "relax_periodic_steps", f"{n_cube} particles in the cube")
+            rel_std = float(rel_std)
             steps += chunk
             bar.update(chunk, rel_std)
             if rel_std < relaxation.tolerance:

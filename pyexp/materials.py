@@ -84,6 +84,14 @@ class Material:
         if self.rho_min_cold > self.rho0:
             raise ValueError(f"material {self.name!r}: rho_min_cold = {self.rho_min_cold} exceeds rho0")
 
+    def tillotson_parameters(self) -> tuple:
+        """The EoS parameters in the order of the kernels' ``set_material`` and
+        ``eos_parameters`` (``fortran/api.f90``): rho0, a, b, A, B, E0, E_iv, E_cv, alpha, beta,
+        shear modulus, rho_min_cold, cs_min_fraction."""
+        return (self.rho0, self.tillotson_a, self.tillotson_b, self.bulk_a, self.bulk_b, self.e0,
+                self.e_iv, self.e_cv, self.alpha, self.beta, self.shear_modulus,
+                self.rho_min_cold, self.cs_min_fraction)
+
     @property
     def bulk_sound_speed(self) -> float:
         """sqrt(A / rho0) (m/s): the bulk sound speed of the uncompressed cold material."""

@@ -2,6 +2,15 @@
 
 The state's arrays are handed to the Fortran kernels (``pyexp._kernels``) without copies: each
 (N, 3) C-ordered array is seen by Fortran as (3, N). One call advances many steps.
+
+The boundary with the extension (``fortran/api.f90``):
+
+- a kernel that cannot go on returns an error code (``fortran/errors.f90``) and the call raises
+  :class:`KernelError` with the code's message; no kernel stops the interpreter;
+- what this module mirrors of the extension (``MAX_MATERIALS``, the timer slots ``PHASES`` and
+  the names of the statistics arrays ``DERIVATIVE_STATS``, ``ADVANCE_STATS``, ``GRAVITY_STATS``,
+  the error messages) is checked against the extension's own values when it is loaded
+  (:func:`check_layout`), so a mismatch is an error at import, not a wrong number later.
 """
 
 from __future__ import annotations
@@ -13,11 +22,55 @@ import numpy as np
 
 from .materials import Material
 
-__all__ = ["Numerics", "kernels", "set_threads", "thread_report", "load_material", "configure",
-           "derivatives", "advance", "velocity_gradient", "neighbour_lists", "kernel_values",
-           "phase_seconds", "clear_phase_seconds"]
+__all__ = ["Numerics", "KernelError", "kernels", "check_layout", "set_threads", "thread_report",
+           "load_material", "material_table", "configure", "derivatives", "advance", "velocity_gradient",
+           "neighbour_lists", "kernel_values", "phase_seconds", "clear_phase_seconds"]
 
+#: material slots of the Fortran table (eos_tillotson's max_materials)
 MAX_MATERIALS = 8
+
+#: the phases timed by fortran/timers.f90, in its slot order (its timer_names)
+PHASES = ("neighbours", "sph_setup", "sph_pairs", "damage", "plasticity", "integration",
+          "gravity_build", "gravity_walk")
+
+#: the statistics arrays of api.f90's derivatives, advance and gravity, by position
+DERIVATIVE_STATS = ("bonet_lok_fallbacks", "pairs", "rebuilt")
+ADVANCE_STATS = ("steps", "rebuilds", "bonet_lok_fallbacks", "pairs", "gravity_evaluations")
+GRAVITY_STATS = ("nodes", "leaves", "particle_particle", "particle_node")
+
+#: the messages of the error codes of fortran/errors.f90 (code 0 is no error)
+ERROR_MESSAGES = {
+    1: "the neighbour lists would hold more entries than their 32-bit offsets address "
+       "(2**31 - 2): too many particles or too large a kernel support or skin for one process; "
+       "lower Numerics.kernel_support or Numerics.skin, or use fewer particles",
+    2: "an allocation in the kernels failed (out of memory): use fewer particles or a machine "
+       "with more memory",
+}
+
+
+class KernelError(RuntimeError):
+    """A Fortran kernel returned an error code (``fortran/errors.f90``); ``code`` is the code,
+    ``routine`` the entry point that returned it."""
+
+    def __init__(self, code: int, routine: str, detail: str = ""):
+        self.code = int(code)
+        self.routine = routine
+        message = ERROR_MESSAGES.get(self.code, f"unknown error code {self.code} (the extension is "
+                                                "newer than pyexp.sph: rebuild or update)")
+        super().__init__(f"{routine}: {message}" + (f" ({detail})" if detail else ""))
+
+
+def _raise_on_error(ierr, routine: str, detail: str = "") -> None:
+    if int(ierr) != 0:
+        raise KernelError(int(ierr), routine, detail)
+
+
+def _named(names, values) -> dict:
+    """The statistics array ``values`` as a dict by ``names`` (its positions, api.f90)."""
+    if len(values) != len(names):
+        raise RuntimeError(f"the kernels returned {len(values)} statistics where pyexp.sph names "
+                           f"{len(names)} ({names}): rebuild the extension")
+    return {name: int(v) for name, v in zip(names, values)}
 
 
 @dataclass(frozen=True)
@@ -152,8 +205,39 @@ def kernels():
                 "probably the source tree shadowing the installed package (run from another "
                 "directory, or use .venv/bin/pyexp), or the package is not built yet (make test "
                 "builds it)") from exc
+        check_layout(_kernels.api)
         _kernels_module = _kernels.api
     return _kernels_module
+
+
+def _phase_names(api) -> tuple:
+    n_timers = int(api.kernel_layout()[1])
+    return tuple(bytes(int(c) for c in api.phase_name(slot)).decode("ascii").rstrip()
+                 for slot in range(1, n_timers + 1))
+
+
+def check_layout(api) -> None:
+    """Checks this module's mirrors of the extension against it (``api.kernel_layout`` and the
+    timer names of ``fortran/timers.f90``); raises ImportError on a mismatch."""
+    (n_materials, _, n_derivative, n_advance, n_gravity, n_errors,
+     _) = (int(v) for v in api.kernel_layout())
+    problems = []
+    if n_materials != MAX_MATERIALS:
+        problems.append(f"material slots: extension {n_materials}, pyexp.sph.MAX_MATERIALS {MAX_MATERIALS}")
+    names = _phase_names(api)
+    if names != PHASES:
+        problems.append(f"timer slots: extension {names}, pyexp.sph.PHASES {PHASES}")
+    for what, n, table in (("derivatives", n_derivative, DERIVATIVE_STATS),
+                           ("advance", n_advance, ADVANCE_STATS),
+                           ("gravity", n_gravity, GRAVITY_STATS)):
+        if n != len(table):
+            problems.append(f"{what} statistics: extension {n}, pyexp.sph names {len(table)}")
+    if sorted(ERROR_MESSAGES) != list(range(1, n_errors + 1)):
+        problems.append(f"error codes: extension 1..{n_errors}, pyexp.sph.ERROR_MESSAGES "
+                        f"{sorted(ERROR_MESSAGES)}")
+    if problems:
+        raise ImportError("pyexp._kernels does not match pyexp.sph (rebuild the extension, or "
+                          "update the mirror in pyexp/sph.py): " + "; ".join(problems))
 
 
 def set_threads(n: int) -> None:
@@ -173,16 +257,20 @@ def load_material(slot: int, material: Material) -> None:
     """Loads ``material`` into the Fortran material table at 1-based ``slot``."""
     if not 1 <= slot <= MAX_MATERIALS:
         raise ValueError(f"material slot {slot} must be in 1..{MAX_MATERIALS}")
-    kernels().set_material(slot, material.rho0, material.tillotson_a, material.tillotson_b,
-                           material.bulk_a, material.bulk_b, material.e0, material.e_iv,
-                           material.e_cv, material.alpha, material.beta, material.shear_modulus,
-                           material.rho_min_cold, material.cs_min_fraction)
+    kernels().set_material(slot, *material.tillotson_parameters())
+
+
+def material_table() -> np.ndarray:
+    """The Fortran EoS material table as loaded: (MAX_MATERIALS, 13), one row per slot in the
+    order of ``fortran/eos_tillotson.f90``'s tillotson_material (its sound-speed floor in m/s)."""
+    k = kernels()
+    return np.array([k.material_values(slot) for slot in range(1, MAX_MATERIALS + 1)])
 
 
 def configure(numerics: Numerics, materials) -> None:
     """Loads the numerical parameters and the state's materials (slot k + 1 for materials[k])."""
-    if len(materials) > MAX_MATERIALS - 1:
-        raise ValueError(f"{len(materials)} materials given; at most {MAX_MATERIALS - 1} are supported")
+    if len(materials) > MAX_MATERIALS:
+        raise ValueError(f"{len(materials)} materials given; at most {MAX_MATERIALS} are supported")
     k = kernels()
     k.set_kernel_support(numerics.kernel_support)
     k.set_numerics(numerics.alpha_vis, numerics.beta_vis, numerics.eps_vis,
@@ -223,9 +311,12 @@ def derivatives(state, numerics: Numerics | None = None) -> dict:
     """Computes the time derivatives of ``state`` in place (acc, drho, du, ds, p, cs)."""
     state.validate()
     configure(numerics or state.numerics, state.materials)
-    stats = kernels().derivatives(*_fortran_views(state, numerics))
+    stats, ierr = kernels().derivatives(*_fortran_views(state, numerics))
+    _raise_on_error(ierr, "derivatives", f"{state.n} particles")
     state.has_derivatives = True
-    return {"bonet_lok_fallbacks": int(stats[0]), "pairs": int(stats[1]), "rebuilt": bool(stats[2])}
+    out = _named(DERIVATIVE_STATS, stats)
+    out["rebuilt"] = bool(out["rebuilt"])
+    return out
 
 
 def advance(state, max_steps: int, t_stop: float = math.inf, numerics: Numerics | None = None) -> dict:
@@ -237,7 +328,8 @@ def advance(state, max_steps: int, t_stop: float = math.inf, numerics: Numerics 
     ``numerics.self_gravity``; dv/dt = acc + grav + grav_rate * elapsed).
     Returns statistics of the call: steps done, neighbour-list rebuilds, last dt (s), the
     Bonet-Lok fallback count, the number of interacting pairs in the last step and the number
-    of gravity evaluations.
+    of gravity evaluations. Raises :class:`KernelError` if a kernel fails; the state is then
+    left in the middle of a step and is not to be continued.
     """
     if int(max_steps) < 0:
         raise ValueError(f"max_steps = {max_steps} must be >= 0")
@@ -253,17 +345,22 @@ def advance(state, max_steps: int, t_stop: float = math.inf, numerics: Numerics 
     have_gravity = np.array(int(state.has_gravity and numerics.self_gravity), dtype=np.int32)
     age = np.array(state.gravity_age, dtype=np.int32)
     elapsed = np.array(state.gravity_elapsed, dtype=np.float64)
-    dt_last, stats = kernels().advance(*_fortran_views(state, numerics), state.grav.T, state.pot,
-                                       state.grav_rate.T, have_gravity, age, elapsed, t,
-                                       min(t_stop, 1e300), int(max_steps))
+    dt_last, stats, ierr = kernels().advance(*_fortran_views(state, numerics), state.grav.T,
+                                             state.pot, state.grav_rate.T, have_gravity, age,
+                                             elapsed, t, min(t_stop, 1e300), int(max_steps))
     state.gravity_age = int(age)
     state.gravity_elapsed = float(elapsed)
     state.t = float(t)
-    state.steps += int(stats[0])
+    out = _named(ADVANCE_STATS, stats)
+    state.steps += out["steps"]
     state.has_gravity = bool(numerics.self_gravity)
-    return {"steps": int(stats[0]), "rebuilds": int(stats[1]), "dt": float(dt_last),
-            "bonet_lok_fallbacks": int(stats[2]), "pairs": int(stats[3]),
-            "gravity_evaluations": int(stats[4])}
+    if int(ierr) != 0:
+        state.has_derivatives = False
+        raise KernelError(int(ierr), "advance", f"{state.n} particles, after {out['steps']} "
+                          f"complete steps, at t = {state.t} s; the state is mid-step")
+    return {"steps": out["steps"], "rebuilds": out["rebuilds"], "dt": float(dt_last),
+            "bonet_lok_fallbacks": out["bonet_lok_fallbacks"], "pairs": out["pairs"],
+            "gravity_evaluations": out["gravity_evaluations"]}
 
 
 def velocity_gradient(state, numerics: Numerics | None = None):
@@ -272,7 +369,9 @@ def velocity_gradient(state, numerics: Numerics | None = None):
     state.validate()
     configure(numerics or state.numerics, state.materials)
     v = state
-    gradv, n_fallback = kernels().velocity_gradient(v.x.T, v.v.T, v.m, v.rho, v.u, v.s.T, v.mat, v.h)
+    gradv, n_fallback, ierr = kernels().velocity_gradient(v.x.T, v.v.T, v.m, v.rho, v.u, v.s.T,
+                                                          v.mat, v.h)
+    _raise_on_error(ierr, "velocity_gradient", f"{state.n} particles")
     return np.transpose(gradv, (2, 0, 1)).copy(), int(n_fallback)
 
 
@@ -285,7 +384,10 @@ def neighbour_lists(x, r_list: float):
     if not r_list > 0:
         raise ValueError(f"r_list = {r_list} m must be > 0")
     k = kernels()
-    total = k.build_neighbours(x.T, float(r_list))
+    total, ierr = k.build_neighbours(x.T, float(r_list))
+    if int(ierr) != 0:
+        k.invalidate_neighbours()
+        raise KernelError(int(ierr), "build_neighbours", f"{x.shape[0]} particles, r_list = {r_list} m")
     start, flat = k.get_neighbours(x.shape[0], total)
     k.invalidate_neighbours()
     start = start - 1
@@ -301,15 +403,11 @@ def kernel_values(r, h: float, support: float = 3.0):
     return k.kernel_values(r, float(h))
 
 
-#: the phases timed by fortran/timers.f90, in its slot order
-PHASES = ("neighbours", "sph_setup", "sph_pairs", "damage", "plasticity", "integration",
-          "gravity_build", "gravity_walk")
-
-
 def phase_seconds() -> dict:
-    """Wall-clock seconds accumulated per phase of the step since the last clear, plus the
-    sums ``derivatives`` (neighbours excluded: SPH set-up, pairs and damage) and ``gravity``."""
-    s = kernels().get_phase_seconds()
+    """Wall-clock seconds accumulated per phase of the step since the last clear (``PHASES``),
+    plus the sums ``derivatives`` (neighbours excluded: SPH set-up, pairs and damage) and
+    ``gravity``."""
+    s = kernels().get_phase_seconds(len(PHASES))
     out = {name: float(v) for name, v in zip(PHASES, s)}
     out["derivatives"] = out["sph_setup"] + out["sph_pairs"] + out["damage"]
     out["gravity"] = out["gravity_build"] + out["gravity_walk"]
