@@ -42,7 +42,7 @@ __all__ = ["benchmark", "main_table", "pooled", "host_steal_seconds", "paired_ef
 
 PHYSICS = ["sph", "strength", "fracture", "friction", "self-gravity"]
 
-#: the study's reference run (issue 9): 1e5 particles followed for 1e5 s
+#: the study's reference run (Sugiura et al. 2018, Sect. 3): 1e5 particles followed for 1e5 s
 REFERENCE_PARTICLES = 100_000
 REFERENCE_SIMULATED_SECONDS = 1.0e5
 
