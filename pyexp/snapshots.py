@@ -164,13 +164,15 @@ def _parameters(state: ParticleState) -> dict:
 
 
 def _pressures(state: ParticleState) -> np.ndarray:
-    from .eos import tillotson
+    """The pressure the kernels use: Tillotson, relieved by damage in tension (Eq. 12, the
+    kernels' own function, so the snapshot's Pressures are theirs bit for bit)."""
+    from .eos import damage_relieved_pressure, tillotson
 
     p = np.empty(state.n)
     for slot, material in enumerate(state.materials, start=1):
         sel = state.mat == slot
         p[sel] = tillotson(state.rho[sel], state.u[sel], material)[0]
-    return np.where(p < 0, (1.0 - state.damage) * p, p)
+    return damage_relieved_pressure(p, state.dmg3)
 
 
 def box_and_shift(x: np.ndarray, h: float = 0.0, support: float = 3.0):

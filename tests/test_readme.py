@@ -96,5 +96,17 @@ def test_readme_verification_heading_matches_the_commands():
     assert "pyexp demo" not in heading          # the demo runs a collision, no verification
 
 
+def test_readme_layout_names_every_module():
+    """Every Fortran module and every Python module and subpackage is named in the README's
+    Layout table, so that a newcomer finds it there."""
+    layout = section("Layout")
+    words = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", layout))
+    fortran = {p.stem for p in (ROOT / "fortran").glob("*.f90")}
+    python = {p.stem for p in (ROOT / "pyexp").glob("*.py") if not p.stem.startswith("_")}
+    packages = {p.parent.name for p in (ROOT / "pyexp").glob("*/__init__.py")}
+    missing = sorted((fortran | python | packages) - words)
+    assert missing == [], f"README Layout misses: {', '.join(missing)}"
+
+
 if __name__ == "__main__":
     sys.stdout.write("\n".join(python_blocks()))
