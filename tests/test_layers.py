@@ -2,6 +2,7 @@
 layer over the library, and the analysis scripts call the library, not the command line."""
 
 import ast
+import re
 import json
 import subprocess
 import sys
@@ -104,3 +105,18 @@ def test_the_run_manager_and_the_command_line_have_short_functions(module):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
             and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES]
     assert long == []
+
+
+def test_no_source_points_at_a_tracker_issue_number():
+    # a tracker number ("issue" and a number) means nothing to a reader outside the tracker:
+    # say the reason or the module
+    pattern = re.compile(r"\bissues? +#?\d+", re.I)
+    hits = []
+    for folder, suffixes in (("pyexp", (".py",)), ("fortran", (".f90",)), ("tests", (".py",)),
+                             ("analysis", (".py", ".sh", ".md")), ("docs", (".md",))):
+        for path in sorted((ROOT / folder).rglob("*")):
+            if path.suffix in suffixes and path.is_file():
+                for k, line in enumerate(path.read_text().splitlines(), start=1):
+                    if pattern.search(line):
+                        hits.append(f"{path.relative_to(ROOT)}:{k}")
+    assert hits == []

@@ -13,7 +13,7 @@ References of the studies:
   negligible for targets much larger than 1 km; Y_0 = 10 MPa is the project's choice
   (``pyexp.materials.basalt``).
 - late_phase_comparison, schemes_to_study_end: the full physics as the reference, with the
-  late-phase tolerances of issue 9 (|dM/M| < 5 %, |d(b/a)|, |d(c/a)| < 0.05).
+  project's tolerances for the opt-in schemes (|dM/M| < 5 %, |d(b/a)|, |d(c/a)| < 0.05).
 """
 
 from __future__ import annotations
@@ -234,8 +234,8 @@ def late_phase_comparison(conditions=LATE_PHASE_CONDITIONS, n_total=2000, t_end=
                           workspace=None, threads=None, progress=False) -> dict:
     """The late-phase scheme (pyexp.config.LatePhaseConfig, defaults) against the full physics:
     the same collisions run both ways to ``t_end`` (s) at low resolution, and the final
-    M_lr / M_target, b/a and c/a compared (issue 9 asks for |dM/M| < 5 % and |d(b/a)|,
-    |d(c/a)| < 0.05 on at least three impact conditions). Runs go into ``workspace`` (a temporary
+    M_lr / M_target, b/a and c/a compared (the project's tolerances for the opt-in schemes:
+    |dM/M| < 5 % and |d(b/a)|, |d(c/a)| < 0.05, on at least three impact conditions). Runs go into ``workspace`` (a temporary
     folder by default), so a second call with the same folder reuses them."""
     import tempfile  # noqa: PLC0415
 
