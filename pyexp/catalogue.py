@@ -162,6 +162,11 @@ class Catalogue:
             raise ValueError(f"bad --where: {exc}") from exc
         return [r for r in rows if r["run_id"] in keep]
 
+    def made_by_other_code(self, code_source: str) -> list:
+        """The ``final_table`` rows of runs whose sources digest is not ``code_source`` (e.g.
+        ``provenance.code_source()``: the installed code), or unknown."""
+        return [r for r in self.final_table() if r.get("code_source") != code_source]
+
     def find_run(self, run: str) -> dict | None:
         """The row of run id ``run``, or of the one run whose id starts with it, else None."""
         row = self.run(run)

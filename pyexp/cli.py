@@ -311,16 +311,17 @@ def cmd_catalog(args) -> int:
         return _fail_input(str(exc))
     try:
         if args.action == "list":
-            rows = cat.final_table()
             if args.stale:
                 from . import provenance
 
                 here = provenance.code_source()
-                rows = [r for r in rows if r.get("code_source") != here]
+                rows = cat.made_by_other_code(here)
                 print(f"{len(rows)} runs made by other code than the installed "
                       f"{provenance.code_revision()} (sources {here}); `pyexp sweep ... "
                       "--recompute-stale` over their conditions moves them to "
                       "WORKSPACE/superseded/ and computes them again")
+            else:
+                rows = cat.final_table()
             print(_table(rows, _LIST_COLUMNS + (("code_revision",) if args.stale else ())))
         elif args.action == "show":
             if not args.arg:
