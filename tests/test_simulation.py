@@ -525,3 +525,27 @@ def test_softening_refuses_a_pressure_it_cannot_reach():
     with pytest.raises(RuntimeError, match="not reached"):
         late_phase.pressure_preserving_density(np.array([1.01 * stiff.rho0]), np.array([0.0]),
                                                stiff, flat)
+
+
+def test_run_checksums_see_a_one_bit_change_and_ignore_provenance(finished, tmp_path):
+    import importlib.util
+    import shutil
+
+    spec = importlib.util.spec_from_file_location(
+        "run_checksums", Path(__file__).resolve().parents[1] / "analysis" / "run_checksums.py")
+    checks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(checks)
+    _, result = finished
+    copy = tmp_path / result.run_dir.name
+    shutil.copytree(result.run_dir, copy)
+    before = checks.checksums(result.run_dir)
+    assert checks.checksums(copy) == before and any(ln.startswith("checkpoint") for ln in before)
+    last = sorted((copy / "snapshots").glob("snap_*.hdf5"))[-1]
+    with h5py.File(last, "r+") as f:
+        f["Code"].attrs["git_revision"] = "another build"          # provenance: not a number
+    assert checks.checksums(copy) == before
+    with h5py.File(last, "r+") as f:
+        x = f["PartType0/Velocities"]
+        x[0, 0] = np.nextafter(x[0, 0], np.inf)                       # one ulp of one value
+    changed = [a for a, b in zip(before, checks.checksums(copy)) if a != b]
+    assert [ln.split()[0] for ln in changed] == [last.name]
