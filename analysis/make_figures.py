@@ -11,6 +11,7 @@ functions (pyexp.catalogue, pyexp.observed, pyexp.plots).
 """
 
 import argparse
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -37,25 +38,47 @@ def main():
     if not rows:
         raise SystemExit(f"no runs selected in {args.workspace}")
     v_esc = ic.two_body_derived(rows[0]["radius"] or 50e3)["v_esc_m_s"]
-    plots.outcome_maps(rows, out / "map.png", v_esc, pdf=args.pdf)
+    failed = []
 
-    shape_rows = observed.read_shapes_table(observed.shapes_table(args.shapes))
+    def figure(name, make):
+        """Each figure on its own: one that cannot be made is reported, the others still are."""
+        try:
+            make()
+        except (OSError, ValueError) as exc:
+            failed.append(name)
+            print(f"{name}: not made: {exc}", file=sys.stderr)
+
+    figure("map.png", lambda: plots.outcome_maps(rows, out / "map.png", v_esc, pdf=args.pdf))
+    try:
+        shape_rows = observed.read_shapes_table(observed.shapes_table(args.shapes))
+    except FileNotFoundError as exc:
+        shape_rows = None
+        failed += ["compare.png", "observed_stats.txt"]
+        print(f"compare.png, observed_stats.txt: not made: {exc}", file=sys.stderr)
     lcdb = Path(args.lcdb) if Path(args.lcdb).exists() else None
-    stats = observed.shape_statistics(
-        shape_rows, fallback_diameters=observed.lcdb_diameters(lcdb) if lcdb else None)
-    lightcurves = observed.lightcurve_constraints(lcdb) if lcdb else []
-    plots.comparison_figure(rows, stats, lightcurves, out / "compare.png", pdf=args.pdf)
+    if lcdb is None:
+        print(f"note: no LCDB table at {args.lcdb} (--lcdb): no lightcurve bounds, and the models "
+              f"without a size of their own are left out", file=sys.stderr)
+    if shape_rows is not None:
+        stats = observed.shape_statistics(
+            shape_rows, fallback_diameters=observed.lcdb_diameters(lcdb) if lcdb else None)
+        lightcurves = observed.lightcurve_constraints(lcdb) if lcdb else []
+        figure("compare.png", lambda: plots.comparison_figure(rows, stats, lightcurves,
+                                                              out / "compare.png", pdf=args.pdf))
+        figure("observed_stats.txt", lambda: (out / "observed_stats.txt").write_text(
+            observed.format_summary(observed.summary(shape_rows, lcdb)) + "\n"))
 
     by_condition = defaultdict(list)
     for r in rows:
         by_condition[(r["v_imp"], r["theta_imp"])].append(r)
     for (v, t), group in sorted(by_condition.items()):
         if len({r["n_particles"] for r in group if r["status"] == "done"}) > 1:
-            plots.resolution_figure(group, out / f"resolution_{v:g}_{t:g}.png", pdf=args.pdf)
-    (out / "observed_stats.txt").write_text(
-        observed.format_summary(observed.summary(shape_rows, lcdb)) + "\n")
-    print(f"figures in {out.resolve()}")
+            name = f"resolution_{v:g}_{t:g}.png"
+            figure(name, lambda group=group, name=name: plots.resolution_figure(
+                group, out / name, pdf=args.pdf))
+    print(f"figures in {out.resolve()}" + (f"; not made: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

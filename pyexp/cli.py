@@ -493,7 +493,10 @@ def _plot_catalogue(args, rows, out) -> int:
         if len(conditions) != 1:
             return _fail_input(f"plot resolution needs runs of one impact condition (use --where); "
                                f"the selection has {len(conditions)}")
-        plots.resolution_figure(rows, out, pdf=args.pdf)
+        try:
+            plots.resolution_figure(rows, out, pdf=args.pdf)
+        except ValueError as exc:
+            return _fail_input(str(exc))
     else:
         table = _shapes_rows(args.shapes)
         if table is None:
@@ -525,10 +528,7 @@ def cmd_plot(args) -> int:
         cat.close()
     if not rows:
         return _fail_input("no runs selected")
-    try:
-        return _plot_catalogue(args, rows, Path(args.out or (_workspace(args) / f"{args.kind}.png")))
-    except ValueError as exc:
-        return _fail_input(str(exc))
+    return _plot_catalogue(args, rows, Path(args.out or (_workspace(args) / f"{args.kind}.png")))
 
 
 def cmd_analyse(args) -> int:

@@ -23,15 +23,25 @@ import os
 from pathlib import Path
 
 from .config import ConfigError
-from .snapshots import is_temporary
 
-__all__ = ["workspace_path", "check_workspace", "atomic_write_text", "RunBusy", "RunDirectory",
+__all__ = ["workspace_path", "check_workspace", "atomic_write_text", "temporary_name", "is_temporary",
+           "RunBusy", "RunDirectory",
            "find_run_dir", "done_record", "CONSERVED_COLUMNS", "CONSERVED_UNITS"]
 
 CONSERVED_COLUMNS = ("t", "steps", "dt", "mass", "px", "py", "pz", "lx", "ly", "lz", "kinetic",
                      "internal", "elastic", "potential", "max_damage")
 CONSERVED_UNITS = ("s", "1", "s", "kg", "kg m/s", "kg m/s", "kg m/s", "kg m^2/s", "kg m^2/s",
                    "kg m^2/s", "J", "J", "J", "J", "1")
+
+
+def temporary_name(path: Path) -> Path:
+    """The name a file is written under before it is renamed to ``path``: ``NAME.tmp.SUFFIX``."""
+    return path.with_name(path.stem + ".tmp" + path.suffix)
+
+
+def is_temporary(path) -> bool:
+    """Whether ``path`` is a file still being written (or left by a killed writer)."""
+    return ".tmp" in Path(path).name
 
 
 class RunBusy(RuntimeError):

@@ -8,8 +8,9 @@ boundaries depend only on the schedule, a resumed run stops at the same steps an
 uninterrupted one.
 
 Times are floats that the integrator lands on exactly; one relative tolerance,
-``TIME_TOLERANCE``, decides whether a time has been reached, so that an output time given as
-1e5 and one computed as 0.1 * 1e6 are the same time.
+``TIME_TOLERANCE``, decides whether a time has been reached, so that an output time and a check
+time computed another way (t_contact + k * 0.25 t_acc against t_contact + t_acc, say) that
+differ by round-off are the same time, and no sliver of a chunk is run between them.
 """
 
 from __future__ import annotations

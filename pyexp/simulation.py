@@ -215,7 +215,7 @@ def run(config: RunConfig, workspace=None, threads: int | None = None, progress:
             return done
         if threads is not None:
             sph.set_threads(threads)
-        return _run_locked(_Run(config, rd, Catalogue(ws / "catalog.sqlite") if catalogue else None),
+        return _run_locked(_Run(config, rd, ws / "catalog.sqlite" if catalogue else None),
                            progress, max_wall_seconds)
     finally:
         lock.close()
@@ -308,8 +308,8 @@ class _Run:
     """One run while it is computed: its configuration, run directory, state, outcomes and
     run.json record, and the writes that keep the directory consistent with the state."""
 
-    def __init__(self, config: RunConfig, rd: RunDirectory, catalogue: Catalogue | None):
-        self.config, self.rd, self.cat = config, rd, catalogue
+    def __init__(self, config: RunConfig, rd: RunDirectory, catalogue_path: Path | None):
+        self.config, self.rd = config, rd
         self.record = rd.read_record()
         self.resolved = resolved(config)
         self.material = material_of(config.impact)
@@ -320,6 +320,11 @@ class _Run:
         self.schedule = None
         self.started = time.perf_counter()
         self.wall_before = float(self.record.get("wall_seconds") or 0.0)
+        self.cat = Catalogue(catalogue_path) if catalogue_path is not None else None
+
+    def close(self):
+        if self.cat is not None:
+            self.cat.close()
 
     def wall(self) -> float:
         return self.wall_before + time.perf_counter() - self.started
@@ -473,7 +478,9 @@ class _Run:
                   stop_reason=stop.reason if stop else f"reached t_end = {self.config.output.t_end:g} s")
         return RunResult(rid, "done", self.rd.path, self.outcomes, state.steps, state.t, wall)
 
-    def failed(self, exc: RunFailed) -> RunResult:
+    def failed(self, exc: Exception) -> RunResult:
+        """A run stopped by a non-finite value (RunFailed) or by an error the kernels returned
+        (sph.KernelError, e.g. an allocation that failed): recorded as failed, where it was."""
         self.save_progress("failed", error=str(exc), finished_at=_now())
         return RunResult(self.rd.run_id, "failed", self.rd.path, [], self.record["steps"],
                          self.record["t"], self.record["wall_seconds"], str(exc))
@@ -481,20 +488,20 @@ class _Run:
 
 def _run_locked(job: _Run, progress: bool, max_wall_seconds) -> RunResult:
     try:
-        job.open_record()
-        job.resume_or_start(progress)
-        job.write_due_snapshots()
-        return job.finish(_advance(job, progress, max_wall_seconds))
-    except RunFailed as exc:
-        return job.failed(exc)
-    except BaseException as exc:
-        # an unexpected error or KeyboardInterrupt outside the loop: record it, then re-raise
-        job.save("failed", wall_seconds=job.wall(), error=f"{type(exc).__name__}: {exc}",
-                 finished_at=_now())
-        raise
+        job.open_record()       # raises before any record is written: nothing to mark failed
+        try:
+            job.resume_or_start(progress)
+            job.write_due_snapshots()
+            return job.finish(_advance(job, progress, max_wall_seconds))
+        except (RunFailed, sph.KernelError) as exc:
+            return job.failed(exc)
+        except BaseException as exc:
+            # an unexpected error or KeyboardInterrupt outside the loop: record it, then re-raise
+            job.save("failed", wall_seconds=job.wall(), error=f"{type(exc).__name__}: {exc}",
+                     finished_at=_now())
+            raise
     finally:
-        if job.cat is not None:
-            job.cat.close()
+        job.close()
 
 
 def _advance(job: _Run, progress: bool, max_wall_seconds) -> _Stop | None:

@@ -90,6 +90,7 @@ import numpy as np
 from . import __version__
 from .materials import Material
 from .sph import Numerics
+from .rundir import is_temporary, temporary_name  # noqa: F401  (is_temporary: public here too)
 from .state import DERIVED_FIELDS, ParticleState
 
 __all__ = ["save_snapshot", "save_checkpoint", "is_temporary", "write_snapshot", "write_checkpoint",
@@ -520,23 +521,12 @@ def write_checkpoint(path, state: ParticleState) -> None:
     _write(path, state, checkpoint=True)
 
 
-def _temporary(path: Path) -> Path:
-    """The name a file is written under before it is renamed to ``path``: ``NAME.tmp.hdf5``
-    (``is_temporary`` tells it apart; readers skip it)."""
-    return path.with_name(path.stem + ".tmp" + path.suffix)
-
-
-def is_temporary(path) -> bool:
-    """Whether ``path`` is a file still being written (or left by a killed writer)."""
-    return ".tmp" in Path(path).name
-
-
 def save_snapshot(path, state: ParticleState) -> Path:
     """Writes the snapshot of ``state`` to ``path`` and its XDMF side file next to it, each
     atomically (under a temporary name, then renamed): a run killed while writing never
     leaves half a snapshot under the final name."""
     path = Path(path)
-    tmp = _temporary(path)
+    tmp = temporary_name(path)
     write_snapshot(tmp, state)
     os.replace(tmp, path)
     write_xdmf(path, state.n, state.t)
@@ -546,7 +536,7 @@ def save_snapshot(path, state: ParticleState) -> Path:
 def save_checkpoint(path, state: ParticleState) -> Path:
     """Writes the checkpoint of ``state`` to ``path`` atomically."""
     path = Path(path)
-    tmp = _temporary(path)
+    tmp = temporary_name(path)
     write_checkpoint(tmp, state)
     os.replace(tmp, path)
     return path

@@ -228,7 +228,9 @@ def test_analysis_script_makes_every_figure(tmp_path, monkeypatch):
     out = tmp_path / "figs"
     script = Path(__file__).resolve().parents[1] / "analysis" / "make_figures.py"
     monkeypatch.setattr(sys, "argv", ["make_figures.py", "--workspace", str(ws), "--out", str(out)])
-    runpy.run_path(str(script), run_name="__main__")
+    with pytest.raises(SystemExit) as done:
+        runpy.run_path(str(script), run_name="__main__")
+    assert done.value.code == 0                 # every figure made
     _non_blank(out / "map.png")
     _non_blank(out / "compare.png")
     assert (out / "observed_stats.txt").exists()

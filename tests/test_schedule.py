@@ -11,7 +11,8 @@ def test_reached_and_at_use_one_relative_tolerance():
     t = 1.0e5
     assert reached(t, t) and reached(t * (1 + 0.5 * schedule.TIME_TOLERANCE), t)
     assert not reached(t * (1 + 2 * schedule.TIME_TOLERANCE), t)
-    assert at(0.1 * 1e6, 1e5) and not at(1e5 + 1e-3, 1e5)
+    assert at(1e5 * (1 + 5e-13), 1e5) and not at(1e5 * (1 + 5e-12), 1e5)
+    assert not at(1e5 + 1e-3, 1e5)
     # below 1 s the tolerance is absolute (1e-12 s): t = 0 is a time like any other
     assert reached(0.0, 0.0) and not reached(1e-9, 0.0)
 
@@ -65,3 +66,14 @@ def test_a_run_directory_is_locked_by_one_process_at_a_time(tmp_path):
     finally:
         held.close()
     rd.lock().close()        # free again
+
+
+def test_events_closer_than_the_tolerance_are_one_stop():
+    # a check time that differs from a snapshot time by round-off: the chunk stops once, at the
+    # first of the two, and the other counts as reached there (no sliver chunk in between)
+    t_snap = 3000.0
+    t_check = 3000.0 * (1 + 3e-13)
+    s = Schedule(t_end=5000.0, snapshots=(t_snap, 5000.0), early_stop_checks=(t_check,))
+    assert s.next_event(1000.0) == t_snap
+    assert s.next_event(t_snap) == 5000.0
+    assert s.is_early_stop_check(t_snap) and s.due(s.snapshots, t_snap) == [0]

@@ -549,3 +549,39 @@ def test_run_checksums_see_a_one_bit_change_and_ignore_provenance(finished, tmp_
         x[0, 0] = np.nextafter(x[0, 0], np.inf)                       # one ulp of one value
     changed = [a for a, b in zip(before, checks.checksums(copy)) if a != b]
     assert [ln.split()[0] for ln in changed] == [last.name]
+
+
+def test_an_error_before_the_record_is_written_leaves_no_record(cache_env, tmp_path, monkeypatch):
+    # e.g. a full disk while writing config.toml: the error itself reaches the caller, and no
+    # half record (without a run id) is left for the catalogue or a rebuild to trip over
+    from pyexp import rundir
+
+    def disk_full(self, *args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rundir.RunDirectory, "write_config", disk_full)
+    conf = tiny(**{"output.t_end": 302.0})
+    with pytest.raises(OSError, match="No space left"):
+        simulation.run(conf, tmp_path, progress=False)
+    assert not (simulation.run_directory(conf, tmp_path) / "run.json").exists()
+
+
+def test_a_kernel_error_during_the_run_is_a_failed_run_saying_where(cache_env, tmp_path, monkeypatch):
+    real_advance = sph.advance
+    calls = []
+
+    def failing_advance(state, *args, **kwargs):
+        if state.n == 300:                         # the collision, not a body settling alone
+            calls.append(state.t)
+        if len(calls) == 2:
+            raise sph.KernelError(1, "advance", "test")
+        return real_advance(state, *args, **kwargs)
+
+    monkeypatch.setattr(sph, "advance", failing_advance)
+    result = simulation.run(tiny(**{"output.t_end": 303.0}), tmp_path, progress=False)
+    record = json.loads((result.run_dir / "run.json").read_text())
+    assert result.status == "failed" and "advance:" in result.error
+    assert record["status"] == "failed" and record["run_id"] == result.run_id
+    assert record["steps"] > 0 and record["t"] == pytest.approx(calls[1])
+    row = Catalogue(tmp_path / "catalog.sqlite").run(result.run_id)
+    assert row["status"] == "failed" and "advance:" in row["error"]
