@@ -142,8 +142,10 @@ def cohesion_sensitivity(cohesions=(10e6, 1e6, 0.0), v_imp=200.0, theta_deg=15.0
                          t_end=2.0e4, seed=0, radius=50e3) -> list:
     """The outcome of one collision for several intact-rock cohesions Y_0 (Pa): a study of how
     much the one uncited strength parameter matters (Jutzi 2015 finds cohesion negligible for
-    targets much larger than 1 km). Measured at the defaults: M_lr/M_target 1.910, 1.924, 1.932;
-    b/a 0.24, 0.28, 0.28; c/a 0.16, 0.25, 0.22; all elongated (about 3 min per run)."""
+    targets much larger than 1 km). Measured at the defaults with equal-mass bodies (pyexp
+    0.2.0, `pyexp verify --only cohesion`, 532 s on 2 threads): M_lr/M_target 1.894, 1.908,
+    1.918; b/a 0.244, 0.234, 0.250; c/a 0.173, 0.175, 0.219; all elongated. (Before the
+    equal-mass bodies: 1.910, 1.924, 1.932; c/a 0.16, 0.25, 0.22.)"""
     from .. import ic, remnants
 
     rows = []
@@ -172,10 +174,11 @@ def cohesion_outcome_changes(**kwargs) -> dict:
 
     The checked figure, ``max_m_lr_rel_change``, is the mass change, set to inf if any cohesion
     changes the Table 1 class (so a class change always fails its bound,
-    COHESION_MASS_TOLERANCE). The axis ratios are reported but not bounded: at the defaults
-    (1000 particles) c/a moves non-monotonically with Y_0 (0.16, 0.25, 0.22 for 10, 1, 0 MPa),
-    by more than the late-phase tolerance 0.05, while the class stays elongated (b/a and c/a far
-    below the 0.7 threshold) and M_lr / M_target moves by 1.2 %."""
+    COHESION_MASS_TOLERANCE). The axis ratios are reported but not bounded: at 1000 particles
+    c/a moved non-monotonically with Y_0 before the equal-mass bodies (0.16, 0.25, 0.22 for 10,
+    1, 0 MPa: more than the late-phase tolerance 0.05), and moves by 0.046 now (0.173, 0.175,
+    0.219), while the class stays elongated (b/a and c/a far below the 0.7 threshold) and
+    M_lr / M_target moves by 1.3 %."""
     rows = cohesion_sensitivity(**kwargs)
     reference = rows[0]
 
