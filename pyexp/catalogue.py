@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import csv
 import json
-import sqlite3
 import math
+import re
+import sqlite3
 from pathlib import Path
 
 import sqlite_utils
@@ -69,10 +70,21 @@ def _clean(row: dict) -> dict:
 
 
 class Catalogue:
-    """The catalogue of a workspace (``WORKSPACE/catalog.sqlite``)."""
+    """The catalogue of a workspace (``WORKSPACE/catalog.sqlite``).
 
-    def __init__(self, path):
+    ``readonly=True`` is how readers open it (``pyexp catalog list / show / query / export``,
+    ``pyexp plot``): the file is opened with SQLite's ``mode=ro`` and ``PRAGMA query_only``, so
+    nothing a reader does can change it, and it is neither migrated nor switched to WAL; a
+    read-only copy (no write permission, or on a read-only medium) opens too. Writers
+    (runs, sweeps, ``rebuild``) open it read-write, which creates it and adds the columns a
+    catalogue made by an older version lacks."""
+
+    def __init__(self, path, readonly: bool = False):
         self.path = Path(path)
+        self.readonly = readonly
+        if readonly:
+            self.db = sqlite_utils.Database(_connect_readonly(self.path))
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.db = sqlite_utils.Database(self.path)
         self.db.enable_wal()
@@ -86,11 +98,16 @@ class Catalogue:
         else:
             _add_missing_columns(self.db["outcomes"], OUTCOME_COLUMNS)
 
+    def _writable(self):
+        if self.readonly:
+            raise PermissionError(f"the catalogue {self.path} was opened read-only")
+
     def close(self):
         self.db.close()
 
     def upsert_run(self, row: dict) -> None:
         """Inserts or updates a run's row (one transaction)."""
+        self._writable()
         if "status" in row and row["status"] not in STATUSES:
             raise ValueError(f"status = {row['status']!r} must be one of {', '.join(STATUSES)}")
         unknown = set(row) - set(RUN_COLUMNS)
@@ -101,14 +118,10 @@ class Catalogue:
 
     def set_outcomes(self, run_id: str, outcomes: list) -> None:
         """Replaces a run's outcomes (a list of dicts with ``t``) in one transaction."""
+        self._writable()
         with self.db.conn:
-            self.db.execute("DELETE FROM outcomes WHERE run_id = ?", [run_id])
-            rows = [_clean({k: v for k, v in dict(o, run_id=run_id).items() if k in OUTCOME_COLUMNS})
-                    for o in outcomes]
-            for r in rows:
-                r["hit_and_run"] = int(bool(r.get("hit_and_run")))
-            if rows:
-                self.db["outcomes"].insert_all(rows, pk=("run_id", "t"))
+            self.db.conn.execute("DELETE FROM outcomes WHERE run_id = ?", [run_id])
+            _insert(self.db.conn, "outcomes", [_outcome_row(run_id, o) for o in outcomes])
 
     def run(self, run_id: str) -> dict | None:
         rows = list(self.db.query("SELECT * FROM runs WHERE run_id = ?", [run_id]))
@@ -127,17 +140,33 @@ class Catalogue:
     def final_table(self) -> list:
         """One row per run: its parameters, how far it got and with which scheme (``t``: the
         simulated time reached, s; ``stop_reason``: why it stopped, e.g. the early stop, before
-        ``t_end``), and its outcome at the latest measured time."""
+        ``t_end``), and its outcome at the latest measured time. A column that a catalogue made
+        by an older version lacks reads as None."""
+        have = {t: {c.name for c in self.db[t].columns} for t in ("runs", "outcomes")}
+
+        def col(table, alias, name, label=None):
+            label = label or name
+            return f"{alias}.{name} AS {label}" if name in have[table] else f"NULL AS {label}"
+
+        select = [col("runs", "r", c) for c in _FINAL_RUN_COLUMNS] + \
+            [col("outcomes", "o", "t", "outcome_t")] + [col("outcomes", "o", c) for c in _FINAL_OUTCOME_COLUMNS]
         return self.query(
-            "SELECT r.run_id, r.status, r.v_imp, r.theta_imp, r.n_particles, r.n_requested,"
-            " r.m_target, r.radius, r.material,"
-            " r.friction_angle, r.t_end, r.t, r.scheme, r.stop_reason, r.seed, r.steps,"
-            " r.wall_seconds, r.threads, r.code_version, r.code_revision, r.code_source,"
-            " r.max_damage_at_contact, o.t AS outcome_t, o.m_lr_ratio, o.m_2nd_ratio, o.a, o.b,"
-            " o.c, o.b_a, o.c_a, o.shape_class, o.hit_and_run, o.n_lr, o.waist_ratio FROM runs r"
+            f"SELECT {', '.join(select)} FROM runs r"
             " LEFT JOIN outcomes o ON o.run_id = r.run_id"
             " AND o.t = (SELECT MAX(t) FROM outcomes WHERE run_id = r.run_id)"
             " ORDER BY r.v_imp, r.theta_imp, r.n_particles, r.seed")
+
+    def read_query(self, sql: str) -> list:
+        """The rows of one SELECT (or WITH ... SELECT, or VALUES) statement; ValueError for
+        anything else, so that ``pyexp catalog query`` can never change the catalogue (a
+        read-only catalogue also refuses any write SQLite is asked for)."""
+        if not _READ_STATEMENT.match(sql):
+            raise ValueError("catalog query takes one SELECT (or WITH ... SELECT) statement; "
+                             f"got {sql.strip()[:60]!r}")
+        try:
+            return self.query(sql)
+        except (sqlite3.Error, sqlite3.Warning) as exc:
+            raise ValueError(f"bad query: {exc}") from exc
 
     def final_rows(self, where: str | None = None, **equal) -> list:
         """The ``final_table`` rows of the runs that satisfy the SQL condition ``where`` on the
@@ -193,20 +222,72 @@ class Catalogue:
 
     def rebuild(self, workspace) -> int:
         """Recreates both tables from the run directories under ``workspace`` (each with a
-        ``run.json``); returns the number of runs found."""
-        records = []
+        ``run.json``), in one transaction: on any failure the catalogue stays as it was. Returns
+        the number of runs found."""
+        self._writable()
+        runs, outcomes = [], []
         for record_path in sorted(Path(workspace).glob("*/run.json")):
             try:
                 record = json.loads(record_path.read_text())
             except (OSError, json.JSONDecodeError):
                 continue
             outcomes_path = record_path.with_name("outcomes.json")
-            outcomes = json.loads(outcomes_path.read_text()) if outcomes_path.exists() else []
-            records.append((record, outcomes))
-        with self.db.conn:
-            self.db.execute("DELETE FROM outcomes")
-            self.db.execute("DELETE FROM runs")
-        for record, outcomes in records:
-            self.upsert_run(row_of_record(record))
-            self.set_outcomes(record["run_id"], outcomes)
-        return len(records)
+            measured = json.loads(outcomes_path.read_text()) if outcomes_path.exists() else []
+            runs.append(_clean(row_of_record(record)))
+            outcomes += [_outcome_row(record["run_id"], o) for o in measured]
+        conn = self.db.conn
+        with conn:                      # one transaction: sqlite3 commits at the end, or rolls back
+            conn.execute("DELETE FROM outcomes")
+            conn.execute("DELETE FROM runs")
+            _insert(conn, "runs", runs)
+            _insert(conn, "outcomes", outcomes)
+        return len(runs)
+
+
+def _outcome_row(run_id: str, outcome: dict) -> dict:
+    row = _clean({k: v for k, v in dict(outcome, run_id=run_id).items() if k in OUTCOME_COLUMNS})
+    row["hit_and_run"] = int(bool(row.get("hit_and_run")))
+    return row
+
+
+def _insert(conn, table: str, rows: list) -> None:
+    """Plain INSERTs through the connection (sqlite-utils' insert_all commits by itself, which
+    would split ``rebuild``'s one transaction)."""
+    columns = sorted({k for r in rows for k in r})
+    if not rows:
+        return
+    sql = (f"INSERT INTO {table} ({', '.join(columns)}) "
+           f"VALUES ({', '.join('?' for _ in columns)})")
+    conn.executemany(sql, [[r.get(c) for c in columns] for r in rows])
+
+
+#: the statements a reader may run: one SELECT, WITH or VALUES (after comments and blanks)
+_READ_STATEMENT = re.compile(r"\A\s*(?:(?:--[^\n]*\n|/\*.*?\*/)\s*)*(?:SELECT|WITH|VALUES)\b",
+                             re.IGNORECASE | re.DOTALL)
+
+_FINAL_RUN_COLUMNS = ("run_id", "status", "v_imp", "theta_imp", "n_particles", "n_requested",
+                      "m_target", "radius", "material", "friction_angle", "t_end", "t", "scheme",
+                      "stop_reason", "seed", "steps", "wall_seconds", "threads", "code_version",
+                      "code_revision", "code_source", "max_damage_at_contact")
+_FINAL_OUTCOME_COLUMNS = ("m_lr_ratio", "m_2nd_ratio", "a", "b", "c", "b_a", "c_a", "shape_class",
+                          "hit_and_run", "n_lr", "waist_ratio")
+
+
+def _connect_readonly(path: Path) -> sqlite3.Connection:
+    """A connection that cannot write ``path``: ``mode=ro`` and ``query_only``. A catalogue in
+    WAL mode whose folder cannot be written (a read-only copy) needs SQLite's ``immutable``
+    flag to be opened at all; it is used only then."""
+    if not path.is_file():
+        raise FileNotFoundError(f"no catalogue at {path} (run something first, or pyexp catalog rebuild)")
+    uri = path.resolve().as_uri()
+    last = None
+    for flags in ("mode=ro", "mode=ro&immutable=1"):
+        try:
+            conn = sqlite3.connect(f"{uri}?{flags}", uri=True)
+            conn.execute("PRAGMA query_only = ON")
+            conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            return conn
+        except sqlite3.DatabaseError as exc:
+            last = exc
+    raise ValueError(f"the catalogue {path} cannot be read ({last}); it is an index of the run "
+                     "directories: `pyexp catalog rebuild` (after moving it aside) makes it again")

@@ -275,12 +275,10 @@ def _print_result(result, workspace):
 
 
 def _catalogue(args):
+    """The workspace's catalogue: read-only for every action but ``rebuild``."""
     from .catalogue import Catalogue
 
-    path = _workspace(args) / "catalog.sqlite"
-    if not path.exists() and args.action != "rebuild":
-        raise FileNotFoundError(f"no catalogue at {path} (run something first, or pyexp catalog rebuild)")
-    return Catalogue(path)
+    return Catalogue(_workspace(args) / "catalog.sqlite", readonly=args.action != "rebuild")
 
 
 _LIST_COLUMNS = ("run_id", "status", "v_imp", "theta_imp", "n_particles", "t_end", "seed",
@@ -303,11 +301,9 @@ def _table(rows, columns):
 
 
 def cmd_catalog(args) -> int:
-    import sqlite3
-
     try:
         cat = _catalogue(args)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, ValueError) as exc:
         return _fail_input(str(exc))
     try:
         if args.action == "list":
@@ -335,9 +331,9 @@ def cmd_catalog(args) -> int:
             if not args.arg:
                 return _fail_input("catalog query needs an SQL statement")
             try:
-                rows = cat.query(args.arg)
-            except sqlite3.Error as exc:
-                return _fail_input(f"bad query: {exc}")
+                rows = cat.read_query(args.arg)
+            except ValueError as exc:
+                return _fail_input(str(exc))
             print(_table(rows, list(rows[0])) if rows else "(no rows)")
         elif args.action == "export":
             if not args.arg:
@@ -515,10 +511,10 @@ def cmd_plot(args) -> int:
 
     if args.kind in ("snapshot", "sequence"):
         return _plot_run(args)
-    path = _workspace(args) / "catalog.sqlite"
-    if not path.exists():
-        return _fail_input(f"no catalogue at {path}")
-    cat = Catalogue(path)
+    try:
+        cat = Catalogue(_workspace(args) / "catalog.sqlite", readonly=True)
+    except (FileNotFoundError, ValueError) as exc:
+        return _fail_input(str(exc))
     try:
         rows = cat.final_rows(args.where, n_particles=args.n, friction_angle=args.friction_angle,
                               seed=args.seed)

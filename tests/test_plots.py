@@ -9,26 +9,14 @@ import pytest
 from pyexp import cli, ic, observed, plots
 from pyexp.catalogue import Catalogue
 
+import helpers
+
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "asteroid-shapes"
-CLASSES = ["bilobed", "spherical", "flat", "elongated", "hemispherical", "super-catastrophic"]
+CLASSES = helpers.CLASSES
 
 
 def small_catalogue(ws):
-    cat = Catalogue(ws / "catalog.sqlite")
-    k = 0
-    for v in (50.0, 100.0, 200.0, 400.0):
-        for theta in (5.0, 15.0, 30.0, 45.0):
-            rid = f"run{k:02d}"
-            status = "failed" if k == 5 else "done"
-            cat.upsert_run({"run_id": rid, "status": status, "v_imp": v, "theta_imp": theta,
-                            "n_particles": 1000, "radius": 50e3, "t_end": 1e4, "seed": 0,
-                            "created_at": f"2026-01-01T00:00:{k:02d}"})
-            if status == "done":
-                cat.set_outcomes(rid, [{"t": 1e4, "m_lr_ratio": 2.0 - v / 250.0, "b_a": 0.5 + theta / 100,
-                                        "c_a": 0.3 + theta / 150, "shape_class": CLASSES[k % 6],
-                                        "hit_and_run": False, "n_lr": 500}])
-            k += 1
-    cat.close()
+    helpers.small_catalogue(ws)
 
 
 def _non_blank(path):

@@ -1,0 +1,26 @@
+"""Helpers shared by test modules (importable: pyproject.toml puts tests/ on pytest's path)."""
+
+
+#: the shape classes of Table 1, as the catalogue stores them
+CLASSES = ["bilobed", "spherical", "flat", "elongated", "hemispherical", "super-catastrophic"]
+
+
+def small_catalogue(ws):
+    """A catalogue of 16 runs (one failed) over v_imp 50-400 m/s and theta 5-45 deg."""
+    from pyexp.catalogue import Catalogue
+
+    cat = Catalogue(ws / "catalog.sqlite")
+    k = 0
+    for v in (50.0, 100.0, 200.0, 400.0):
+        for theta in (5.0, 15.0, 30.0, 45.0):
+            rid = f"run{k:02d}"
+            status = "failed" if k == 5 else "done"
+            cat.upsert_run({"run_id": rid, "status": status, "v_imp": v, "theta_imp": theta,
+                            "n_particles": 1000, "radius": 50e3, "t_end": 1e4, "seed": 0,
+                            "created_at": f"2026-01-01T00:00:{k:02d}"})
+            if status == "done":
+                cat.set_outcomes(rid, [{"t": 1e4, "m_lr_ratio": 2.0 - v / 250.0, "b_a": 0.5 + theta / 100,
+                                        "c_a": 0.3 + theta / 150, "shape_class": CLASSES[k % 6],
+                                        "hit_and_run": False, "n_lr": 500}])
+            k += 1
+    cat.close()

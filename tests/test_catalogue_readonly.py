@@ -1,0 +1,159 @@
+"""Readers never write the catalogue: ``catalog query`` takes one SELECT, and list, show, query,
+export and plot open the database read-only (a reader cannot add columns, switch the journal
+or write a row); ``catalog rebuild`` is one transaction."""
+
+import hashlib
+import shutil
+import sqlite3
+
+import pytest
+
+from pyexp import cli
+from pyexp.catalogue import Catalogue, RUN_COLUMNS
+
+from helpers import small_catalogue
+
+
+def _digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture()
+def ws(tmp_path):
+    ws = tmp_path / "ws"
+    small_catalogue(ws)
+    return ws
+
+
+def _count(ws):
+    with sqlite3.connect(ws / "catalog.sqlite") as conn:
+        return conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+
+
+@pytest.mark.parametrize("sql", [
+    "DELETE FROM runs RETURNING run_id",
+    "UPDATE runs SET status = 'failed' RETURNING run_id",
+    "INSERT INTO runs (run_id) VALUES ('x') RETURNING run_id",
+    "PRAGMA journal_mode=DELETE",
+    "SELECT 1; DELETE FROM runs",
+    "WITH doomed AS (SELECT run_id FROM runs) DELETE FROM runs WHERE run_id IN doomed",
+    "  -- a comment first\n DROP TABLE runs",
+])
+def test_catalog_query_refuses_every_statement_that_writes(ws, sql, capsys):
+    before = _count(ws)
+    assert cli.main(["catalog", "query", sql, "--workspace", str(ws)]) == 2
+    assert "pyexp: error:" in capsys.readouterr().err
+    assert _count(ws) == before == 16
+    with sqlite3.connect(ws / "catalog.sqlite") as conn:
+        assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+
+
+def test_a_select_with_comments_or_a_cte_still_answers(ws, capsys):
+    assert cli.main(["catalog", "query", "-- how many\nWITH d AS (SELECT * FROM runs WHERE "
+                     "status = 'done') SELECT COUNT(*) AS n FROM d", "--workspace", str(ws)]) == 0
+    assert "15" in capsys.readouterr().out
+
+
+def _old_catalogue(ws):
+    """A catalogue as an older pyexp made it: fewer columns, rollback journal (not WAL)."""
+    path = ws / "catalog.sqlite"
+    with sqlite3.connect(path) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")
+        for column in ("waist_ratio",):
+            conn.execute(f"ALTER TABLE outcomes DROP COLUMN {column}")
+        for column in ("n_requested", "m_target", "code_source", "setup_revision"):
+            conn.execute(f"ALTER TABLE runs DROP COLUMN {column}")
+    return path
+
+
+def test_readers_leave_an_old_catalogue_byte_for_byte_as_it_was(ws, tmp_path, capsys):
+    path = _old_catalogue(ws)
+    before = _digest(path)
+    common = ["--workspace", str(ws)]
+    assert cli.main(["catalog", "list", *common]) == 0
+    assert cli.main(["catalog", "list", "--stale", *common]) == 0
+    assert cli.main(["catalog", "show", "run03", *common]) == 0
+    assert cli.main(["catalog", "query", "SELECT * FROM runs", *common]) == 0
+    assert cli.main(["catalog", "export", str(tmp_path / "all.csv"), *common]) == 0
+    assert cli.main(["plot", "map", *common, "--out", str(tmp_path / "map.png")]) == 0
+    out = capsys.readouterr().out
+    assert "run00" in out and "16 runs written" in out
+    assert _digest(path) == before                      # not migrated, not switched to WAL
+    assert not (ws / "catalog.sqlite-wal").exists()
+    with sqlite3.connect(path) as conn:
+        assert "m_target" not in {r[1] for r in conn.execute("PRAGMA table_info(runs)")}
+
+
+def test_a_read_only_catalogue_refuses_writes_through_the_library(ws):
+    cat = Catalogue(ws / "catalog.sqlite", readonly=True)
+    try:
+        with pytest.raises(PermissionError, match="read-only"):
+            cat.upsert_run({"run_id": "x", "status": "done"})
+        with pytest.raises(sqlite3.OperationalError, match="readonly|read-only|query_only"):
+            cat.db.execute("DELETE FROM runs")
+        with pytest.raises(ValueError, match="one SELECT"):
+            cat.read_query("DELETE FROM runs")
+    finally:
+        cat.close()
+    assert _count(ws) == 16
+
+
+def test_a_reader_names_a_missing_or_damaged_catalogue(tmp_path, capsys):
+    assert cli.main(["catalog", "list", "--workspace", str(tmp_path / "none")]) == 2
+    assert "no catalogue at" in capsys.readouterr().err
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "catalog.sqlite").write_bytes(b"\x93 not a database" * 64)
+    assert cli.main(["catalog", "list", "--workspace", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot be read" in err and "catalog rebuild" in err
+
+
+def test_rebuild_is_one_transaction(ws, tmp_path, monkeypatch):
+    # run directories to rebuild from, then a failure half way through the rows: the
+    # catalogue keeps every row it had (before: the DELETE was committed, then 1 of 11 rows)
+    import json
+
+    from pyexp import catalogue
+
+    rebuild_ws = tmp_path / "rebuild"
+    shutil.copytree(ws, rebuild_ws)
+    for k in range(11):
+        run_dir = rebuild_ws / f"new{k:02d}"
+        run_dir.mkdir()
+        (run_dir / "run.json").write_text(json.dumps({"run_id": f"new{k:02d}", "status": "done"}))
+    calls = []
+    real = catalogue.row_of_record
+
+    def fails_on_the_fifth(record):
+        calls.append(record["run_id"])
+        if len(calls) == 5:
+            raise OSError(27, "File too large")
+        return real(record)
+
+    monkeypatch.setattr(catalogue, "row_of_record", fails_on_the_fifth)
+    cat = Catalogue(rebuild_ws / "catalog.sqlite")
+    try:
+        with pytest.raises(OSError, match="File too large"):
+            cat.rebuild(rebuild_ws)
+    finally:
+        cat.close()
+    assert _count(rebuild_ws) == 16
+    monkeypatch.setattr(catalogue, "row_of_record", real)
+    cat = Catalogue(rebuild_ws / "catalog.sqlite")
+    try:
+        assert cat.rebuild(rebuild_ws) == 11
+        assert {r["run_id"] for r in cat.runs()} == {f"new{k:02d}" for k in range(11)}
+    finally:
+        cat.close()
+
+
+def test_the_read_only_final_table_names_every_column_of_the_writer(ws):
+    ro = Catalogue(ws / "catalog.sqlite", readonly=True)
+    rw = Catalogue(ws / "catalog.sqlite")
+    try:
+        assert ro.final_table() == rw.final_table()
+        assert set(ro.final_table()[0]) >= {"run_id", "m_target", "waist_ratio", "outcome_t"}
+    finally:
+        ro.close()
+        rw.close()
+    assert set(RUN_COLUMNS) >= {"n_requested", "m_target"}
