@@ -8,6 +8,14 @@ writers (``pyexp.snapshots``), the opt-in schemes (``pyexp.early_stop``,
 ``pyexp.late_phase``), and ``_Run``, which holds one run's state, outcomes and run.json
 record while it is computed.
 
+What a run id covers (``pyexp.config.run_id``): the physics (impact, numerics, relaxation,
+settling, t_end, the opt-in schemes when enabled) and ``SETUP_REVISION``. The output schedule
+(snapshot and outcome times, ``chunk_steps``) is not in it, but it decides where the chunks
+stop, and so enters the trajectory at round-off level: it is recorded in run.json
+(``output_schedule``), and a run is continued or reused only with the same schedule (another
+one raises ``ScheduleChanged``, exit 2, before any compute). ``analyse`` adds outcomes at the
+snapshots to those the run measured; it never drops one.
+
 Nothing is lost: a checkpoint is written every ``output.checkpoint_interval`` wall-clock seconds,
 on SIGTERM / SIGINT (then the run stops as ``interrupted``) and at the end. Running the same
 configuration again resumes from the checkpoint; chunk boundaries fall on the same steps and
@@ -45,12 +53,20 @@ from .rundir import RunBusy, RunDirectory, done_record, find_run_dir, workspace_
 from .schedule import Schedule, check_times, reached
 
 __all__ = ["run", "validate", "analyse", "RunResult", "RunFailed", "RunBusy", "CodeChanged",
+           "ScheduleChanged", "output_schedule", "schedule_problem",
            "workspace_path", "run_directory", "find_run_dir", "done_record", "is_stale",
            "checkpoint_code_problem", "supersede", "current_run_id"]
 
 
 class RunFailed(RuntimeError):
     """The run stopped on a non-finite value (message: step, quantity, particle)."""
+
+
+class ScheduleChanged(ConfigError):
+    """A run was started with another output schedule (snapshot and outcome times, chunk_steps)
+    than the one asked for now. The schedule decides where the chunks stop, so the same run id
+    with another schedule would be another trajectory (at round-off level) or miss outputs:
+    refused before any compute (exit 2)."""
 
 
 class CodeChanged(ConfigError):
@@ -70,6 +86,40 @@ class RunResult:
     wall_seconds: float = 0.0
     error: str | None = None
     recomputed: bool = True
+
+
+def output_schedule(config: RunConfig) -> dict:
+    """What of ``config.output`` decides where a run's chunks stop (besides the physics in the
+    run id): the snapshot times, the outcome times (s) and ``chunk_steps``; recorded in
+    run.json as ``output_schedule``."""
+    out = config.output
+    return json.loads(json.dumps({"snapshot_times": list(out.snapshot_schedule()),
+                                  "outcome_times": list(out.outcome_schedule()),
+                                  "chunk_steps": out.chunk_steps}))
+
+
+def schedule_problem(run_dir: Path, config: RunConfig) -> str | None:
+    """Why the run in ``run_dir`` cannot be continued or reused with ``config``'s output
+    schedule (it recorded another one), or None."""
+    try:
+        recorded = RunDirectory(run_dir).read_record().get("output_schedule")
+    except (OSError, ValueError):
+        return None
+    wanted = output_schedule(config)
+    if recorded is None or recorded == wanted:
+        return None
+
+    def text(schedule):
+        snaps = schedule["snapshot_times"]
+        return (f"{len(snaps)} snapshots at {', '.join(f'{t:g}' for t in snaps[:6])}"
+                f"{' ...' if len(snaps) > 6 else ''} s, outcomes at "
+                f"{', '.join(f'{t:g}' for t in schedule['outcome_times'])} s, chunk_steps "
+                f"{schedule['chunk_steps']}")
+
+    return (f"run {Path(run_dir).name} was made with {text(recorded)}; asked now for "
+            f"{text(wanted)}. The output schedule decides where the steps stop, so it is part "
+            "of what a run computed: ask for the recorded schedule, use another workspace for "
+            "the new one, or `pyexp analyse` for outcomes at the snapshots that exist")
 
 
 def run_directory(config: RunConfig, workspace=None) -> Path:
@@ -201,6 +251,8 @@ def run(config: RunConfig, workspace=None, threads: int | None = None, progress:
     ws = workspace_path(workspace)
     check_workspace(ws)
     rd = RunDirectory(ws / run_id(config))
+    if problem := schedule_problem(rd.path, config):
+        raise ScheduleChanged(problem)
     done = _finished(rd.path)
     if done is not None:
         return done
@@ -211,6 +263,8 @@ def run(config: RunConfig, workspace=None, threads: int | None = None, progress:
             problem = checkpoint_code_problem(rd.path)
             if problem:
                 raise CodeChanged(problem)
+        if problem := schedule_problem(rd.path, config):        # recorded meanwhile
+            raise ScheduleChanged(problem)
         if (done := _finished(rd.path)) is not None:
             return done
         if threads is not None:
@@ -362,7 +416,8 @@ class _Run:
             "host": platform.node(), "pid": os.getpid(), "run_dir": str(self.rd.path.resolve()),
             "config_json": json.dumps(self.resolved),
             "error": None, "finished_at": None,
-            "scheme": record.get("scheme", "full physics"), "stop_reason": None})
+            "scheme": record.get("scheme", "full physics"), "stop_reason": None,
+            "output_schedule": output_schedule(self.config)})
         self.save("running")
 
     def resume_or_start(self, progress: bool):
@@ -533,27 +588,34 @@ def _advance(job: _Run, progress: bool, max_wall_seconds) -> _Stop | None:
 
 
 def analyse(run, workspace=None, catalogue: bool = True) -> list:
-    """Recomputes a run's outcomes from its snapshots (one per snapshot time), writes them to
-    ``outcomes.json`` and the catalogue, and returns them."""
+    """Measures a run's outcome at each of its snapshots and merges them with the outcomes the
+    run measured itself (those, taken from the exact state, win at a time both have; none is
+    ever dropped); writes the merged list to ``outcomes.json`` and the catalogue, and returns
+    it, in time order."""
     rd = RunDirectory(find_run_dir(run, workspace))
     imp = rd.read_config()["impact"]
     from .config import MATERIALS  # noqa: PLC0415
+    from .schedule import at  # noqa: PLC0415
 
     material = MATERIALS[imp["material"]]()
     m_target = ic.two_body_derived(imp["radius"], material)["m_target_kg"]
-    outcomes = []
+    measured = rd.read_outcomes()
+    merged = list(measured)
     for path in rd.snapshots():
         data = snapshots.read_snapshot_arrays(path)
+        if any(at(o["t"], data["Time"]) for o in measured):
+            continue
         h = float(data["SmoothingLengths"][0])
         o = remnants.outcome(data["Coordinates"], data["Masses"], m_target=m_target, h=h)
-        outcomes.append(dict(o.as_dict(), t=data["Time"]))
-    if not outcomes:
+        merged.append(dict(o.as_dict(), t=data["Time"]))
+    if not merged:
         raise FileNotFoundError(f"run {rd.run_id} has no snapshots to analyse")
-    rd.write_outcomes(outcomes)
+    merged.sort(key=lambda o: o["t"])
+    rd.write_outcomes(merged)
     if catalogue:
         cat = Catalogue(rd.path.parent / "catalog.sqlite")
         try:
-            cat.set_outcomes(rd.run_id, outcomes)
+            cat.set_outcomes(rd.run_id, merged)
         finally:
             cat.close()
-    return outcomes
+    return merged

@@ -141,6 +141,9 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
             payload = _done_payload(run_dir)
             stale = payload is not None and simulation.is_stale(run_dir)
             problem = simulation.checkpoint_code_problem(run_dir) if payload is None else None
+            if (changed := simulation.schedule_problem(run_dir, conf)) is not None:
+                failed.append((run_dir.name, changed))       # bad input for this run: not computed
+                continue
             if recompute_stale and (stale or problem):
                 try:
                     superseded.append((run_dir.name, simulation.supersede(run_dir)))

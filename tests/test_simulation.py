@@ -585,3 +585,46 @@ def test_a_kernel_error_during_the_run_is_a_failed_run_saying_where(cache_env, t
     assert record["steps"] > 0 and record["t"] == pytest.approx(calls[1])
     row = Catalogue(tmp_path / "catalog.sqlite").run(result.run_id)
     assert row["status"] == "failed" and "advance:" in row["error"]
+
+
+def test_a_changed_output_schedule_is_refused_for_a_started_or_a_done_run(cache_env, tmp_path, capsys):
+    # before: a resume with another --snapshots never wrote the t_end snapshot, and a done run
+    # silently ignored a new snapshot request
+    conf = tiny(**{"output.t_end": 304.0})
+    other = tiny(**{"output.t_end": 304.0, "output.snapshots": 5})
+    assert cfg.run_id(conf) == cfg.run_id(other)          # the schedule is not in the run id
+    started = simulation.run(conf, tmp_path, progress=False, max_wall_seconds=0.0)
+    assert started.status == "interrupted"
+    with pytest.raises(simulation.ScheduleChanged, match="3 snapshots at 0, 152, 304 s"):
+        simulation.run(other, tmp_path, progress=False)
+    record = json.loads((started.run_dir / "run.json").read_text())
+    assert record["status"] == "interrupted" and record["output_schedule"]["chunk_steps"] == 20
+    done = simulation.run(conf, tmp_path, progress=False)
+    assert done.status == "done"
+    assert len(list((done.run_dir / "snapshots").glob("snap_*.hdf5"))) == 3
+    with pytest.raises(simulation.ScheduleChanged, match="asked now for 5 snapshots"):
+        simulation.run(other, tmp_path, progress=False)
+    args = ["run", "--quiet", "--workspace", str(tmp_path), "--n", "300", "--v-imp", "200",
+            "--theta", "15", "--seed", "1", "--t-end", "304", "--snapshots", "5",
+            "--set", "output.chunk_steps=20", "--set", "output.outcome_times=[150.0]"]
+    assert cli.main(args) == 2
+    assert "pyexp: error: run " in capsys.readouterr().err
+    from pyexp import sweep
+
+    report = sweep.sweep([other], tmp_path, progress=False)
+    assert report.computed == 0 and "output schedule" in report.failed[0][1]
+    assert simulation.run(conf, tmp_path, progress=False).recomputed is False
+
+
+def test_analyse_adds_the_snapshot_outcomes_and_keeps_the_runs_own(cache_env, tmp_path):
+    conf = tiny(**{"output.t_end": 300.0, "output.snapshots": 4, "output.outcome_times": [150.0]})
+    result = simulation.run(conf, tmp_path, progress=False)
+    own = {o["t"]: o for o in result.outcomes}
+    assert sorted(own) == [150.0, 300.0]
+    merged = simulation.analyse(result.run_id, tmp_path)
+    assert [o["t"] for o in merged] == pytest.approx([0.0, 100.0, 150.0, 200.0, 300.0])
+    for o in merged:
+        if o["t"] in own:
+            assert o == own[o["t"]]                        # measured on the exact state: kept
+    assert json.loads((result.run_dir / "outcomes.json").read_text()) == merged
+    assert simulation.analyse(result.run_id, tmp_path) == merged          # idempotent
