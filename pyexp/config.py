@@ -25,7 +25,7 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from . import __version__
@@ -33,7 +33,7 @@ from .ic import Relaxation, Settling
 from .materials import Material, basalt
 from .sph import Numerics
 
-__all__ = ["ImpactConfig", "OutputConfig", "EarlyStopConfig", "LatePhaseConfig", "RunConfig", "ConfigError", "load", "from_dict",
+__all__ = ["MIN_PARTICLES", "ImpactConfig", "OutputConfig", "EarlyStopConfig", "LatePhaseConfig", "RunConfig", "ConfigError", "load", "from_dict",
            "resolved", "run_id", "apply_overrides", "material_of", "MATERIALS"]
 
 #: materials known by name in configurations
@@ -59,6 +59,13 @@ def _number(section, name, value, minimum=None, strict_min=False, maximum=None, 
         raise ConfigError(f"{where} = {value!r} must be {'<' if strict_max else '<='} {maximum}")
 
 
+#: the fewest particles a run takes, both bodies together: 50 per body is about 4.6 particles
+#: across a body, where a remnant of one body's mass holds 50 particles (a shape needs ~20:
+#: README, "Resolution limits" of analysis/atlas/README.md); fewer made the relaxation fail
+#: (n = 4) or reported a shape class for a handful of particles (n = 10)
+MIN_PARTICLES = 100
+
+
 @dataclass(frozen=True)
 class ImpactConfig:
     """The collision: two equal bodies (Sect. 3.1). The defaults are the demo's collision."""
@@ -78,7 +85,7 @@ class ImpactConfig:
                 object.__setattr__(self, name, float(value))
         _number("impact", "v_imp", self.v_imp, 0.0, strict_min=True)
         _number("impact", "theta_imp", self.theta_imp, 0.0, maximum=90.0, strict_max=True)
-        _number("impact", "n_total", self.n_total, 4, integer=True)
+        _number("impact", "n_total", self.n_total, MIN_PARTICLES, integer=True)
         _number("impact", "radius", self.radius, 0.0, strict_min=True)
         _number("impact", "friction_angle", self.friction_angle, 0.0, maximum=90.0, strict_max=True)
         _number("impact", "seed", self.seed, 0, integer=True)
@@ -225,6 +232,36 @@ _SECTIONS = {"impact": ImpactConfig, "numerics": Numerics, "relaxation": Relaxat
              "late_phase": LatePhaseConfig}
 
 
+def _typed(section, f, value):
+    """``value`` for the field ``f`` of ``[section]``, of the field's type, or ConfigError naming
+    it: booleans are booleans (``"no"`` and ``0`` are not false), integers are integers
+    (``400.0`` is refused: one spelling, one run id), a float may be written as an integer (50
+    and 50.0 are the same physical value: one run id for both), lists become tuples."""
+    default = f.default if f.default is not MISSING else f.default_factory()
+    where = f"{section}.{f.name} = {value!r}"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} must be a number")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string")
+        return value
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where} must be a list")
+        return tuple(value)
+    return tuple(value) if isinstance(value, list) else value
+
+
 def _build(section, cls, values):
     if not isinstance(values, dict):
         raise ConfigError(f"[{section}] must be a table, got {values!r}")
@@ -235,14 +272,8 @@ def _build(section, cls, values):
                           f"{', '.join(unknown)} (known: {', '.join(sorted(known))})")
     kwargs = dict(values)
     for f in fields(cls):
-        if f.name not in kwargs:
-            continue
-        value = kwargs[f.name]
-        if isinstance(value, list):
-            kwargs[f.name] = tuple(value)
-        elif type(f.default) is float and type(value) is int:
-            # 50 and 50.0 are the same physical value: one run id for both
-            kwargs[f.name] = float(value)
+        if f.name in kwargs:
+            kwargs[f.name] = _typed(section, f, kwargs[f.name])
     try:
         return cls(**kwargs)
     except ConfigError:

@@ -215,15 +215,52 @@ def _time_to_first_interaction(config, state):
     return g.time_to_contact
 
 
-def _outcome_row(state, m_target, t):
-    o = remnants.outcome(state.x, state.m, m_target=m_target, h=state.h)
-    return dict(o.as_dict(), t=float(t))
+#: the shape class an outcome measured before the bodies touch is recorded with: the largest
+#: remnant is then one of the two bodies, whose shape says nothing about the collision
+BEFORE_CONTACT = "before contact"
+
+
+def _outcome_row(x, m, h, m_target, t, t_contact):
+    o = dict(remnants.outcome(x, m, m_target=m_target, h=h).as_dict(), t=float(t))
+    if t < t_contact:
+        o["shape_class"] = BEFORE_CONTACT
+    return o
+
+
+#: peak resident memory of a run per particle (bytes), for refusing runs this machine cannot
+#: hold: the step's measured peak is 1.48 kB per particle at N = 1e6 (docs/performance.md), and
+#: the relaxation of each body's cube (6/pi times the body's particles) and the flaw draws come
+#: before it; twice the measured step is a safe bound
+MEMORY_PER_PARTICLE_BYTES = 3000
+#: and what a run needs besides (the interpreter, numpy, h5py, the kernels)
+MEMORY_BASE_BYTES = 300 * 2**20
+
+
+def available_memory_bytes() -> int | None:
+    """Memory this process can still use (MemAvailable of /proc/meminfo, else the physical
+    memory), or None where neither is known."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def validate(config: RunConfig) -> None:
-    """Checks what the dataclasses cannot check alone (that the impact orbit exists), before
-    any compute; raises ConfigError naming the value."""
+    """Checks what the dataclasses cannot check alone (that the impact orbit exists, that this
+    machine's memory holds the run), before any compute; raises ConfigError naming the value."""
     imp = config.impact
+    need = MEMORY_BASE_BYTES + MEMORY_PER_PARTICLE_BYTES * imp.n_total
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        raise ConfigError(f"impact.n_total = {imp.n_total} needs about {need / 2**30:.1f} GiB "
+                          f"({MEMORY_PER_PARTICLE_BYTES} B per particle), more than the "
+                          f"{have / 2**30:.1f} GiB this machine has available")
     material = material_of(imp)
     mass = 2.0 * ic.two_body_derived(imp.radius, material)["m_target_kg"]
     try:
@@ -498,7 +535,9 @@ class _Run:
         measured = {o["t"] for o in self.outcomes}
         for k in self.schedule.due(self.schedule.outcomes, self.state.t):
             if self.schedule.outcomes[k] not in measured:
-                self.outcomes.append(_outcome_row(self.state, self.m_target, self.schedule.outcomes[k]))
+                self.outcomes.append(_outcome_row(self.state.x, self.state.m, self.state.h,
+                                                  self.m_target, self.schedule.outcomes[k],
+                                                  self.t_contact))
         self.rd.write_outcomes(self.outcomes)
 
     def switch_late_phase(self, late: LatePhase):
@@ -599,15 +638,17 @@ def analyse(run, workspace=None, catalogue: bool = True) -> list:
 
     material = MATERIALS[imp["material"]]()
     m_target = ic.two_body_derived(imp["radius"], material)["m_target_kg"]
+    t_contact = ic.impact_geometry(imp["v_imp"], imp["theta_imp"], imp["radius"],
+                                   2.0 * m_target).time_to_contact or 0.0
     measured = rd.read_outcomes()
     merged = list(measured)
     for path in rd.snapshots():
         data = snapshots.read_snapshot_arrays(path)
         if any(at(o["t"], data["Time"]) for o in measured):
             continue
-        h = float(data["SmoothingLengths"][0])
-        o = remnants.outcome(data["Coordinates"], data["Masses"], m_target=m_target, h=h)
-        merged.append(dict(o.as_dict(), t=data["Time"]))
+        merged.append(_outcome_row(data["Coordinates"], data["Masses"],
+                                   float(data["SmoothingLengths"][0]), m_target, data["Time"],
+                                   t_contact))
     if not merged:
         raise FileNotFoundError(f"run {rd.run_id} has no snapshots to analyse")
     merged.sort(key=lambda o: o["t"])

@@ -61,7 +61,16 @@ def test_defaults_toml_round_trip_and_run_id(tmp_path):
     ("[impact]\nv_imp = 'fast'\n", r"impact.v_imp = 'fast' must be a number"),
     ("[impact]\ntheta_imp = 90.0\n", r"impact.theta_imp = 90.0 must be < 90"),
     ("[impact]\ntheta_imp = -5\n", r"impact.theta_imp = -5.0 must be >= 0"),
-    ("[impact]\nn_total = 1\n", r"impact.n_total = 1 must be >= 4"),
+    ("[impact]\nn_total = 1\n", r"impact.n_total = 1 must be >= 100"),
+    # types: booleans are booleans, integers are integers (before: 400.0 and 1.0 crashed the
+    # set-up, "no" read as true, 16.0 and 0 made new run ids for the same physics)
+    ("[impact]\nn_total = 400.0\n", r"impact.n_total = 400.0 must be an integer"),
+    ("[impact]\nseed = 1.0\n", r"impact.seed = 1.0 must be an integer"),
+    ("[numerics]\nself_gravity = 'no'\n", r"numerics.self_gravity = 'no' must be true or false"),
+    ("[settling]\nenabled = 'no'\n", r"settling.enabled = 'no' must be true or false"),
+    ("[numerics]\ngravity_leaf_size = 16.0\n", r"numerics.gravity_leaf_size = 16.0 must be an integer"),
+    ("[numerics]\nfracture = 0\n", r"numerics.fracture = 0 must be true or false"),
+    ("[output]\nsnapshot_times = 5.0\n", r"output.snapshot_times = 5.0 must be a list"),
     ("[impact]\nmaterial = 'cheese'\n", r"impact.material = 'cheese' is not a known material"),
     ("[impact]\nvimp = 3.0\n", r"unknown key in \[impact\]: vimp"),
     ("[output]\nt_end = 0\n", r"output.t_end = 0.0 must be > 0"),
@@ -204,7 +213,7 @@ def test_non_finite_state_fails_the_run_naming_step_quantity_and_particle(cache_
 # --- the command line ------------------------------------------------------------------------
 
 @pytest.mark.parametrize("argv, message", [
-    (["--n", "1"], "impact.n_total = 1 must be >= 4"),
+    (["--n", "1"], "impact.n_total = 1 must be >= 100"),
     (["--v-imp", "0"], "impact.v_imp = 0.0 must be > 0"),
     (["--v-imp", "-3"], "impact.v_imp = -3.0 must be > 0"),
     (["--theta", "95"], "impact.theta_imp = 95.0 must be < 90"),
@@ -628,3 +637,22 @@ def test_analyse_adds_the_snapshot_outcomes_and_keeps_the_runs_own(cache_env, tm
             assert o == own[o["t"]]                        # measured on the exact state: kept
     assert json.loads((result.run_dir / "outcomes.json").read_text()) == merged
     assert simulation.analyse(result.run_id, tmp_path) == merged          # idempotent
+
+
+@pytest.mark.parametrize("setting", ["numerics.fracture=0", "impact.n_total=400.0",
+                                     "settling.enabled='no'", "impact.n_total=1000000000"])
+def test_refused_input_touches_neither_workspace_nor_catalogue(tmp_path, setting, capsys):
+    ws = tmp_path / "ws"
+    assert cli.main(["run", "--quiet", "--workspace", str(ws), "--set", setting]) == 2
+    assert "pyexp: error:" in capsys.readouterr().err and not ws.exists()
+
+
+def test_an_outcome_before_contact_is_recorded_as_such_not_as_a_shape(finished):
+    # TINY ends at 300 s, before the bodies touch: the largest "remnant" is one intact body
+    ws, result = finished
+    state = snapshots.read_checkpoint(result.run_dir / "checkpoint.hdf5")
+    t_contact = state.info["impact"]["time_to_contact_s"]
+    assert result.outcomes and all(o["t"] < t_contact for o in result.outcomes)
+    assert {o["shape_class"] for o in result.outcomes} == {simulation.BEFORE_CONTACT}
+    rows = Catalogue(ws / "catalog.sqlite", readonly=True).outcomes(result.run_id)
+    assert {r["shape_class"] for r in rows} == {simulation.BEFORE_CONTACT}
