@@ -26,7 +26,7 @@ from .config import ConfigError
 
 __all__ = ["workspace_path", "check_workspace", "atomic_write_text", "temporary_name", "is_temporary",
            "RunBusy", "RunDirectory",
-           "find_run_dir", "done_record", "CONSERVED_COLUMNS", "CONSERVED_UNITS"]
+           "find_run_dir", "done_record", "set_aside", "CONSERVED_COLUMNS", "CONSERVED_UNITS"]
 
 CONSERVED_COLUMNS = ("t", "steps", "dt", "mass", "px", "py", "pz", "lx", "ly", "lz", "kinetic",
                      "internal", "elastic", "potential", "max_damage")
@@ -124,6 +124,25 @@ class RunDirectory:
     def read_config(self) -> dict:
         return json.loads((self.path / "config.json").read_text())
 
+    def damage(self) -> list:
+        """What cannot be read of run.json, outcomes.json and checkpoint.hdf5 (a killed disk, a
+        truncated copy): one line per damaged file, naming it."""
+        found = [_damage_of_json(self.record_path), _damage_of_json(self.outcomes_path),
+                 _damage_of_checkpoint(self.checkpoint_path)]
+        return [d for d in found if d]
+
+    def set_aside_for_restart(self) -> list:
+        """Sets aside the damaged files and the checkpoint (whose outcomes and log would be
+        lost with a damaged outcomes.json or run.json), so that the run is computed again from
+        its initial conditions: the same numbers, since a run is deterministic. Returns the
+        files moved, as (old, new) pairs."""
+        moved = []
+        damaged = self.damage()
+        for path in (self.record_path, self.outcomes_path, self.checkpoint_path):
+            if path.exists() and (any(str(path) in d for d in damaged) or path == self.checkpoint_path):
+                moved.append((path, set_aside(path)))
+        return moved
+
     # -- snapshots -------------------------------------------------------------------------------
     def snapshot_path(self, k: int) -> Path:
         return self.snapshot_dir / f"snap_{k:04d}.hdf5"
@@ -150,15 +169,55 @@ class RunDirectory:
         atomic_write_text(self.conserved_path, "".join(keep))
 
 
+def _damage_of_json(path: Path) -> str | None:
+    if not path.exists():
+        return None
+    try:
+        json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        return f"{path} cannot be read ({exc})"
+    return None
+
+
+def _damage_of_checkpoint(path: Path) -> str | None:
+    if not path.exists():
+        return None
+    import h5py  # noqa: PLC0415
+
+    try:
+        with h5py.File(path, "r") as f:
+            f["Checkpoint"].attrs["t"]
+            f["PartType0/Coordinates"].shape
+    except (OSError, KeyError, ValueError) as exc:
+        return f"{path} cannot be read ({exc})"
+    return None
+
+
+def set_aside(path: Path) -> Path:
+    """Renames a damaged file to ``NAME.damaged-YYYYMMDDTHHMMSS`` beside it (nothing is deleted)."""
+    from datetime import datetime, timezone  # noqa: PLC0415
+
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
+    target = path.with_name(f"{path.name}.damaged-{stamp}")
+    os.replace(path, target)
+    return target
+
+
 def done_record(run_dir: Path):
     """(run.json record, outcomes) of a run directory whose run is done, else None."""
     rd = RunDirectory(run_dir)
     if not rd.record_path.exists():
         return None
-    record = rd.read_record()
+    try:
+        record = rd.read_record()
+    except ValueError:                  # damaged: not done (a run sets it aside and recomputes)
+        return None
     if record.get("status") != "done":
         return None
-    return record, rd.read_outcomes()
+    try:
+        return record, rd.read_outcomes()
+    except ValueError:
+        return None
 
 
 def find_run_dir(run, workspace=None) -> Path:

@@ -302,14 +302,31 @@ def run(config: RunConfig, workspace=None, threads: int | None = None, progress:
                 raise CodeChanged(problem)
         if problem := schedule_problem(rd.path, config):        # recorded meanwhile
             raise ScheduleChanged(problem)
+        restart = _set_aside_damage(rd)
         if (done := _finished(rd.path)) is not None:
             return done
         if threads is not None:
             sph.set_threads(threads)
-        return _run_locked(_Run(config, rd, ws / "catalog.sqlite" if catalogue else None),
-                           progress, max_wall_seconds)
+        job = _Run(config, rd, ws / "catalog.sqlite" if catalogue else None)
+        if restart:
+            job.record.setdefault("restarts", []).append({"at": _now(), "reason": restart})
+        return _run_locked(job, progress, max_wall_seconds)
     finally:
         lock.close()
+
+
+def _set_aside_damage(rd: RunDirectory) -> str | None:
+    """Sets a run directory's damaged files aside (``RunDirectory.set_aside_for_restart``) and
+    says so on stderr; returns what was done, for run.json's ``restarts``, or None."""
+    damage = rd.damage()
+    if not damage:
+        return None
+    moved = rd.set_aside_for_restart()
+    note = ("; ".join(damage) + "; set aside: " + ", ".join(f"{a.name} -> {b.name}" for a, b in moved)
+            + "; computed again from the initial conditions (the same numbers: a run is "
+            "deterministic)")
+    print(f"pyexp: run {rd.run_id}: {note}", file=sys.stderr)
+    return note
 
 
 def _finished(run_dir: Path):
@@ -328,7 +345,10 @@ def checkpoint_code_problem(run_dir: Path) -> str | None:
     path = RunDirectory(run_dir).checkpoint_path
     if not path.exists():
         return None
-    fmt, code = provenance.checkpoint_provenance(path)
+    try:
+        fmt, code = provenance.checkpoint_provenance(path)
+    except (OSError, KeyError, ValueError):
+        return None                  # damaged, not another code's: run() sets it aside
     here = provenance.code_info()
     if fmt == provenance.CHECKPOINT_FORMAT and provenance.same_code(code, here):
         return None

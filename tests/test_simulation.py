@@ -656,3 +656,26 @@ def test_an_outcome_before_contact_is_recorded_as_such_not_as_a_shape(finished):
     assert {o["shape_class"] for o in result.outcomes} == {simulation.BEFORE_CONTACT}
     rows = Catalogue(ws / "catalog.sqlite", readonly=True).outcomes(result.run_id)
     assert {r["shape_class"] for r in rows} == {simulation.BEFORE_CONTACT}
+
+
+def _truncate(path):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 3])
+
+
+@pytest.mark.parametrize("damaged", ["checkpoint.hdf5", "outcomes.json", "run.json"])
+def test_a_damaged_file_is_set_aside_and_the_run_computed_again(cache_env, tmp_path, finished,
+                                                               damaged, capsys):
+    # before: a truncated checkpoint blocked every rerun with a traceback (the file not named),
+    # a truncated outcomes.json or run.json stopped sweeps and rebuilds
+    _, reference = finished
+    first = simulation.run(tiny(), tmp_path, progress=False, max_wall_seconds=0.0)
+    assert first.status == "interrupted" and (first.run_dir / "checkpoint.hdf5").exists()
+    _truncate(first.run_dir / damaged)
+    again = simulation.run(tiny(), tmp_path, progress=False)
+    assert again.status == "done"
+    err = capsys.readouterr().err
+    assert str(first.run_dir / damaged) in err and "computed again from the initial" in err
+    assert list(first.run_dir.glob(f"{damaged}.damaged-*"))            # kept, not deleted
+    _same_final_state(first.run_dir, reference)
+    record = json.loads((first.run_dir / "run.json").read_text())
+    assert damaged in record["restarts"][0]["reason"]
