@@ -36,6 +36,7 @@ import json
 import os
 import platform
 import signal
+import sqlite3
 import sys
 import time
 from dataclasses import dataclass, field
@@ -445,7 +446,13 @@ class _Run:
         self.record.update(status=status, **extra)
         self.rd.write_record(self.record)
         if self.cat is not None:
-            self.cat.upsert_run(row_of_record(self.record))
+            try:
+                self.cat.upsert_run(row_of_record(self.record))
+            except sqlite3.Error as exc:
+                # the catalogue is an index of the run directories: the run goes on
+                print(f"pyexp: run {self.rd.run_id}: the catalogue {self.cat.path} was not "
+                      f"updated ({exc}); `pyexp catalog rebuild` makes it again from the run "
+                      "directories", file=sys.stderr)
 
     def save_progress(self, status="running", **extra):
         state = self.state
@@ -592,6 +599,24 @@ class _Run:
                   stop_reason=stop.reason if stop else f"reached t_end = {self.config.output.t_end:g} s")
         return RunResult(rid, "done", self.rd.path, self.outcomes, state.steps, state.t, wall)
 
+    def write_failed(self, exc: OSError) -> RunResult:
+        """A write failed (disk full, a file-size limit): the run stops, interrupted, with its
+        last complete checkpoint (files are replaced only once written whole)."""
+        state = self.state
+        where = f" at t = {state.t:.6g} s, step {state.steps}" if state is not None else ""
+        kept = ("its last checkpoint is kept" if self.rd.checkpoint_path.exists()
+                else "it has no checkpoint yet")
+        message = (f"{exc}; the run stopped{where}; {kept}: free space (or raise the file-size "
+                   "limit) and run the same command again to resume")
+        try:
+            self.save_progress("interrupted", error=message)
+        except OSError:
+            pass                          # run.json cannot be written either: said on stderr
+        print(f"pyexp: run {self.rd.run_id}: {message}", file=sys.stderr)
+        return RunResult(self.rd.run_id, "interrupted", self.rd.path, self.outcomes,
+                         state.steps if state else 0, state.t if state else 0.0, self.wall(),
+                         message)
+
     def failed(self, exc: Exception) -> RunResult:
         """A run stopped by a non-finite value (RunFailed) or by an error the kernels returned
         (sph.KernelError, e.g. an allocation that failed): recorded as failed, where it was."""
@@ -609,6 +634,8 @@ def _run_locked(job: _Run, progress: bool, max_wall_seconds) -> RunResult:
             return job.finish(_advance(job, progress, max_wall_seconds))
         except (RunFailed, sph.KernelError) as exc:
             return job.failed(exc)
+        except OSError as exc:          # a write failed: disk full, a file-size limit
+            return job.write_failed(exc)
         except BaseException as exc:
             # an unexpected error or KeyboardInterrupt outside the loop: record it, then re-raise
             job.save("failed", wall_seconds=job.wall(), error=f"{type(exc).__name__}: {exc}",

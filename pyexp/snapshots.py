@@ -77,6 +77,7 @@ which code wrote it (``pyexp.provenance.checkpoint_provenance``).
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import sys
@@ -481,8 +482,22 @@ def _write_cells(f, x_box: np.ndarray, box) -> None:
 
 
 def _write(path, state: ParticleState, checkpoint: bool) -> None:
+    """The file is built in memory and then written with Python's own I/O: when the disk is
+    full or a file-size limit is hit, that raises a clean OSError naming the file, where HDF5
+    writing to disk itself crashed the process (a segmentation fault on the failed write)."""
+    image = io.BytesIO()
+    _write_hdf5(image, state, checkpoint)
+    path = Path(path)
+    try:
+        with path.open("wb") as handle:
+            handle.write(image.getbuffer())
+    except OSError as exc:
+        raise OSError(exc.errno, f"writing {path} failed: {exc.strerror}") from exc
+
+
+def _write_hdf5(target, state: ParticleState, checkpoint: bool) -> None:
     box, shift = box_and_shift(state.x, state.h, state.numerics.kernel_support)
-    with h5py.File(path, "w") as f:
+    with h5py.File(target, "w") as f:
         _write_header(f, state, box, shift)
         _write_units(f)
         _write_code(f)

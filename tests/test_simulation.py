@@ -679,3 +679,28 @@ def test_a_damaged_file_is_set_aside_and_the_run_computed_again(cache_env, tmp_p
     _same_final_state(first.run_dir, reference)
     record = json.loads((first.run_dir / "run.json").read_text())
     assert damaged in record["restarts"][0]["reason"]
+
+
+def test_a_file_size_limit_ends_the_run_cleanly_and_it_resumes(cache_env, tmp_path, finished):
+    # before: HDF5 hit the limit mid-write and the process died of a segmentation fault (139)
+    import resource
+
+    _, reference = finished
+    ws = tmp_path / "ws"
+    limit = 120_000          # bytes: the first snapshots fit, the first checkpoint does not
+
+    def limited():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    args = _run_command(ws, "--checkpoint-interval", "0.001")
+    env = dict(os.environ)
+    done = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          preexec_fn=limited, env=env)
+    assert done.returncode == 3, done.stderr[-2000:]
+    assert "File too large" in done.stderr and "run the same command again" in done.stderr
+    assert "Traceback" not in done.stderr
+    record = json.loads((ws / reference.run_id / "run.json").read_text())
+    assert record["status"] == "interrupted" and "writing " in record["error"]
+    again = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    _same_final_state(ws / reference.run_id, reference)
