@@ -5,20 +5,59 @@ The run directory is the source of truth (``run.json`` and ``outcomes.json`` in 
 catalogue is an index that ``rebuild`` recreates from the run directories. Every status change is
 one transaction. Only one process writes at a time per run (the client of a sweep, or the
 process of a single run); WAL lets readers query while a run writes.
+
+What can happen to it, and what then:
+
+* a damaged file (random bytes, truncated): opening it raises ``CatalogueDamaged`` naming the
+  file and what to do; ``Catalogue.rebuild_at(path, workspace)`` (``pyexp catalog rebuild``)
+  moves it aside to ``catalog.sqlite.damaged-YYYYMMDDTHHMMSS`` (nothing is deleted) and makes
+  it again from the run directories;
+* several processes creating or opening it at once (the runs of a sweep started together):
+  each waits for the others (``BUSY_TIMEOUT_S``) and the schema is set up in one write
+  transaction, ``IF NOT EXISTS``, retried a few times if SQLite still answers "locked";
+* a run whose process died (kill -9, a lost node) leaves its row 'running':
+  ``Catalogue.mark_dead_runs(workspace)`` marks the rows whose run directory's lock is free
+  as 'interrupted' (and their ``run.json`` too).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import datetime
 import json
 import math
+import os
+import random
 import re
 import sqlite3
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import sqlite_utils
 
-__all__ = ["Catalogue", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES", "row_of_record"]
+from .config import ConfigError
+
+__all__ = ["Catalogue", "CatalogueDamaged", "Rebuilt", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES",
+           "BUSY_TIMEOUT_S", "row_of_record"]
+
+#: how long a writer waits for another process's write transaction before SQLite answers
+#: "database is locked", s: a run's status change takes milliseconds, so only a crowd of
+#: processes starting together (a sweep) waits at all; 30 s is far beyond that
+BUSY_TIMEOUT_S = 30.0
+
+#: attempts at the schema set-up when SQLite answers "locked" even so (switching to WAL needs
+#: the file to itself and does not wait on the busy timeout), with a pause growing from
+#: _SETUP_PAUSE_S between them
+_SETUP_ATTEMPTS = 8
+_SETUP_PAUSE_S = 0.05
+
+
+class CatalogueDamaged(ConfigError):
+    """The catalogue file is not a SQLite database, or a damaged one. A ConfigError (so a
+    ValueError), like an unwritable workspace: the command is refused (exit 2) before anything
+    is computed, saying which file and what to do."""
 
 STATUSES = ("queued", "running", "interrupted", "done", "failed")
 
@@ -55,13 +94,15 @@ def row_of_record(record: dict) -> dict:
     return row
 
 
-def _add_missing_columns(table, columns: dict) -> None:
+def _add_missing_columns(conn, name: str, columns: dict) -> None:
     """Adds the columns a catalogue made by an older version lacks, each with its type
-    (sqlite-utils' add_missing_columns would make them BLOB)."""
-    have = set(table.columns_dict)
-    for name, kind in columns.items():
-        if name not in have:
-            table.add_column(name, kind)
+    (sqlite-utils' add_missing_columns would make them BLOB), through ``conn`` so that it is
+    part of the schema set-up's one transaction."""
+    have = {row[1] for row in conn.execute(f'PRAGMA table_info("{name}")')}
+    for column, kind in columns.items():
+        if column not in have:
+            conn.execute(f'ALTER TABLE "{name}" ADD COLUMN "{column}" '
+                         f"{sqlite_utils.db.COLUMN_TYPE_MAPPING[kind]}")
 
 
 def _clean(row: dict) -> dict:
@@ -86,17 +127,7 @@ class Catalogue:
             self.db = sqlite_utils.Database(_connect_readonly(self.path))
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.db = sqlite_utils.Database(self.path)
-        self.db.enable_wal()
-        if "runs" not in self.db.table_names():
-            self.db["runs"].create(RUN_COLUMNS, pk="run_id")
-        else:
-            _add_missing_columns(self.db["runs"], RUN_COLUMNS)
-        if "outcomes" not in self.db.table_names():
-            self.db["outcomes"].create(OUTCOME_COLUMNS, pk=("run_id", "t"))
-            self.db["outcomes"].create_index(["run_id"])
-        else:
-            _add_missing_columns(self.db["outcomes"], OUTCOME_COLUMNS)
+        self.db = sqlite_utils.Database(_connect_writer(self.path))
 
     def _writable(self):
         if self.readonly:
@@ -113,36 +144,39 @@ class Catalogue:
         unknown = set(row) - set(RUN_COLUMNS)
         if unknown:
             raise ValueError(f"unknown catalogue columns: {', '.join(sorted(unknown))}")
-        with self.db.conn:
+        with _damage_named(self.path), self.db.conn:
             self.db["runs"].upsert(_clean(row), pk="run_id")
 
     def set_outcomes(self, run_id: str, outcomes: list) -> None:
         """Replaces a run's outcomes (a list of dicts with ``t``) in one transaction."""
         self._writable()
-        with self.db.conn:
+        with _damage_named(self.path), self.db.conn:
             self.db.conn.execute("DELETE FROM outcomes WHERE run_id = ?", [run_id])
             _insert(self.db.conn, "outcomes", [_outcome_row(run_id, o) for o in outcomes])
 
     def run(self, run_id: str) -> dict | None:
-        rows = list(self.db.query("SELECT * FROM runs WHERE run_id = ?", [run_id]))
+        rows = self.query("SELECT * FROM runs WHERE run_id = ?", [run_id])
         return rows[0] if rows else None
 
     def runs(self, where: str | None = None, params=None) -> list:
         sql = "SELECT * FROM runs" + (f" WHERE {where}" if where else "") + " ORDER BY created_at"
-        return list(self.db.query(sql, params or []))
+        return self.query(sql, params)
 
     def outcomes(self, run_id: str) -> list:
-        return list(self.db.query("SELECT * FROM outcomes WHERE run_id = ? ORDER BY t", [run_id]))
+        return self.query("SELECT * FROM outcomes WHERE run_id = ? ORDER BY t", [run_id])
 
     def query(self, sql: str, params=None) -> list:
-        return list(self.db.query(sql, params or []))
+        """The rows of ``sql``; CatalogueDamaged where it meets a damaged page."""
+        with _damage_named(self.path):
+            return list(self.db.query(sql, params or []))
 
     def final_table(self) -> list:
         """One row per run: its parameters, how far it got and with which scheme (``t``: the
         simulated time reached, s; ``stop_reason``: why it stopped, e.g. the early stop, before
         ``t_end``), and its outcome at the latest measured time. A column that a catalogue made
         by an older version lacks reads as None."""
-        have = {t: {c.name for c in self.db[t].columns} for t in ("runs", "outcomes")}
+        with _damage_named(self.path):
+            have = {t: {c.name for c in self.db[t].columns} for t in ("runs", "outcomes")}
 
         def col(table, alias, name, label=None):
             label = label or name
@@ -236,7 +270,7 @@ class Catalogue:
             runs.append(_clean(row_of_record(record)))
             outcomes += [_outcome_row(record["run_id"], o) for o in measured]
         conn = self.db.conn
-        with conn:                      # one transaction: sqlite3 commits at the end, or rolls back
+        with _damage_named(self.path), conn:   # one transaction: committed at the end, or rolled back
             conn.execute("DELETE FROM outcomes")
             conn.execute("DELETE FROM runs")
             _insert(conn, "runs", runs)
@@ -289,5 +323,105 @@ def _connect_readonly(path: Path) -> sqlite3.Connection:
             return conn
         except sqlite3.DatabaseError as exc:
             last = exc
+    if _is_damage(last):
+        raise CatalogueDamaged(_damaged_message(path, last)) from last
     raise ValueError(f"the catalogue {path} cannot be read ({last}); it is an index of the run "
                      "directories: `pyexp catalog rebuild` (after moving it aside) makes it again")
+
+
+def _is_damage(exc: BaseException) -> bool:
+    """Whether a SQLite error says the file is no database or a damaged one (not: locked, no
+    permission, disk full, which a retry or the user's fix of the cause cures)."""
+    if not isinstance(exc, sqlite3.DatabaseError):
+        return False
+    code = getattr(exc, "sqlite_errorcode", None)
+    if code is not None:
+        return code & 0xFF in (sqlite3.SQLITE_CORRUPT, sqlite3.SQLITE_NOTADB)
+    return not isinstance(exc, sqlite3.OperationalError)
+
+
+def _damaged_message(path: Path, detail) -> str:
+    return (f"the catalogue {path} cannot be read: it is not a SQLite database, or a damaged one "
+            f"({detail}); it is only an index of the run directories, so nothing is lost: move it "
+            f"aside and run `pyexp catalog rebuild --workspace {path.parent}`")
+
+
+@contextlib.contextmanager
+def _damage_named(path: Path):
+    """Turns SQLite's "file is not a database" / "malformed" met after the opening (a page
+    the opening did not read) into CatalogueDamaged naming the file."""
+    try:
+        yield
+    except sqlite3.DatabaseError as exc:
+        if _is_damage(exc):
+            raise CatalogueDamaged(_damaged_message(path, exc)) from exc
+        raise
+
+
+def _is_locked(exc: sqlite3.OperationalError) -> bool:
+    code = getattr(exc, "sqlite_errorcode", None)
+    if code is not None:
+        return code & 0xFF in (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED)
+    return "locked" in str(exc) or "busy" in str(exc)
+
+
+def _connect_writer(path: Path) -> sqlite3.Connection:
+    """A read-write connection to ``path`` with its schema set up (created if new, columns
+    added if old, WAL): CatalogueDamaged if the file is no SQLite database or a damaged one;
+    safe when several processes do it at the same moment."""
+    # the busy timeout makes this connection wait for another process's write transaction
+    # (a run saving its status, another writer setting the schema up) instead of failing
+    conn = sqlite3.connect(str(path), timeout=BUSY_TIMEOUT_S)
+    try:
+        pause = _SETUP_PAUSE_S
+        for attempt in range(1, _SETUP_ATTEMPTS + 1):
+            try:
+                _set_up_schema(conn)
+                break
+            except sqlite3.OperationalError as exc:
+                if not _is_locked(exc):
+                    raise
+                if attempt == _SETUP_ATTEMPTS:
+                    raise sqlite3.OperationalError(
+                        f"the catalogue {path} stayed locked by other processes through "
+                        f"{_SETUP_ATTEMPTS} attempts of {BUSY_TIMEOUT_S:g} s each ({exc}); "
+                        "is a process hanging on it (fuser, lsof)?") from exc
+                # jittered, growing pause: processes started together do not retry together
+                time.sleep(pause * random.uniform(0.5, 1.5))
+                pause *= 2
+    except sqlite3.DatabaseError as exc:
+        conn.close()
+        if _is_damage(exc):
+            raise CatalogueDamaged(_damaged_message(path, exc)) from exc
+        raise
+    except BaseException:
+        conn.close()
+        raise
+    return conn
+
+
+def _set_up_schema(conn: sqlite3.Connection) -> None:
+    """WAL (switched only when not already: the switch needs the file to itself), then both
+    tables, the index and any missing columns in one IMMEDIATE transaction: it takes the write
+    lock before looking at the schema, so two processes never both find a table missing (and
+    the second one's CREATE never fails), and the busy timeout, not an error, is what a second
+    writer meets. A file that is no database fails here, on its first page; a damaged one
+    further in on ``quick_check``."""
+    if conn.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+        conn.execute("PRAGMA journal_mode=WAL")
+    problems = [row[0] for row in conn.execute("PRAGMA quick_check")]
+    if problems != ["ok"]:
+        raise sqlite3.DatabaseError("; ".join(problems[:3]))
+    db = sqlite_utils.Database(conn, recursive_triggers=False, execute_plugins=False)
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        conn.execute(db.create_table_sql("runs", RUN_COLUMNS, pk="run_id", if_not_exists=True))
+        conn.execute(db.create_table_sql("outcomes", OUTCOME_COLUMNS, pk=("run_id", "t"),
+                                         if_not_exists=True))
+        conn.execute('CREATE INDEX IF NOT EXISTS "idx_outcomes_run_id" ON "outcomes" ("run_id")')
+        _add_missing_columns(conn, "runs", RUN_COLUMNS)
+        _add_missing_columns(conn, "outcomes", OUTCOME_COLUMNS)
+        conn.commit()
+    except BaseException:
+        conn.rollback()
+        raise
