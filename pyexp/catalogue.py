@@ -38,6 +38,7 @@ from pathlib import Path
 import sqlite_utils
 
 from .config import ConfigError
+from .rundir import RunBusy, RunDirectory
 
 __all__ = ["Catalogue", "CatalogueDamaged", "Rebuilt", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES",
            "BUSY_TIMEOUT_S", "row_of_record"]
@@ -52,6 +53,10 @@ BUSY_TIMEOUT_S = 30.0
 #: _SETUP_PAUSE_S between them
 _SETUP_ATTEMPTS = 8
 _SETUP_PAUSE_S = 0.05
+
+
+#: the error of a run found 'running' whose process is gone (``Catalogue.mark_dead_runs``)
+DEAD_RUN_ERROR = "the process running it died (pid {pid} on host {host}); run it again to resume"
 
 
 class CatalogueDamaged(ConfigError):
@@ -108,6 +113,14 @@ def _add_missing_columns(conn, name: str, columns: dict) -> None:
 def _clean(row: dict) -> dict:
     # NaN (not measured) is stored as NULL
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+
+
+@dataclass(frozen=True)
+class Rebuilt:
+    """What ``Catalogue.rebuild_at`` did."""
+    runs: int                       #: run directories catalogued
+    set_aside: Path | None          #: where the damaged catalogue was moved, or None
+    interrupted: list               #: run ids found 'running' whose process had died
 
 
 class Catalogue:
@@ -276,6 +289,93 @@ class Catalogue:
             _insert(conn, "runs", runs)
             _insert(conn, "outcomes", outcomes)
         return len(runs)
+
+    @classmethod
+    def rebuild_at(cls, path, workspace) -> Rebuilt:
+        """``pyexp catalog rebuild``: the catalogue ``path`` made again from the run directories
+        under ``workspace`` (``rebuild``), then its dead runs marked (``mark_dead_runs``). A
+        damaged catalogue (CatalogueDamaged) is first moved aside to
+        ``NAME.damaged-YYYYMMDDTHHMMSS`` (with its ``-wal`` and ``-shm`` files, so that the copy
+        stays what it was; nothing is deleted) and a new one made in its place."""
+        path = Path(path)
+        set_aside = None
+        try:
+            cat = cls(path)
+        except CatalogueDamaged:
+            set_aside = _set_aside(path)
+            cat = cls(path)
+        try:
+            n = cat.rebuild(workspace)
+            interrupted = cat.mark_dead_runs(workspace)
+        finally:
+            cat.close()
+        return Rebuilt(n, set_aside, interrupted)
+
+    def mark_dead_runs(self, workspace) -> list:
+        """Marks 'interrupted' each 'running' run whose process has died, in its row and its
+        ``run.json``, with the error ``DEAD_RUN_ERROR``; returns their run ids.
+
+        A run's process holds its directory's lock (``RunDirectory.lock``, an flock the kernel
+        releases when the process dies, even by kill -9), so a lock that can be taken means no
+        process computes the run. It is held while the row and the record are rewritten, so
+        that no run of it can start meanwhile, and released at once. A run whose directory
+        is not under ``workspace`` is left as it is (nothing to judge by); one that ended
+        between the look at its row and the lock keeps its own record's status. (Where the
+        run directories are on a file system whose flock is local to a node, a run computed on
+        another node looks dead here; its next status save writes 'running' again.)"""
+        self._writable()
+        marked = []
+        for row in self.runs("status = 'running'"):
+            rd = RunDirectory(Path(workspace) / row["run_id"])
+            if not rd.path.is_dir():
+                continue
+            try:
+                lock = rd.lock()
+            except RunBusy:
+                continue                                    # a live process computes it
+            try:
+                if self._mark_dead(rd, row):
+                    marked.append(rd.run_id)
+            finally:
+                lock.close()
+        return marked
+
+    def _mark_dead(self, rd: RunDirectory, row: dict) -> bool:
+        """The rewrite of one run found 'running' with its lock free (held by the caller)."""
+        unreadable = None
+        try:
+            record = rd.read_record()
+        except (OSError, ValueError) as exc:                # a truncated run.json: left as it is
+            record, unreadable = {}, exc
+        if record.get("status", "running") != "running":    # it ended meanwhile: its record wins
+            self.upsert_run(row_of_record(record))
+            return False
+        error = DEAD_RUN_ERROR.format(pid=record.get("pid", "unknown"),
+                                      host=record.get("host") or row.get("host") or "unknown")
+        if unreadable is not None:
+            error += f" (its record {rd.record_path} cannot be read: {unreadable})"
+        elif record:                                        # no run.json: none is made up
+            record.update(status="interrupted", error=error)
+            rd.write_record(record)
+        self.upsert_run({"run_id": rd.run_id, "status": "interrupted", "error": error})
+        return True
+
+
+def _set_aside(path: Path) -> Path:
+    """Moves the damaged catalogue ``path`` (and its ``-wal``, ``-shm``) to a name of its own,
+    ``NAME.damaged-YYYYMMDDTHHMMSS`` (``-2``, ``-3`` ... where that is taken); returns it."""
+    stamp = datetime.datetime.now().strftime("%Y%m%dT%H%M%S")
+    target = path.with_name(f"{path.name}.damaged-{stamp}")
+    k = 1
+    while target.exists():
+        k += 1
+        target = path.with_name(f"{path.name}.damaged-{stamp}-{k}")
+    os.rename(path, target)
+    for side in ("-wal", "-shm"):
+        # moved with it: a stale -wal beside a new catalogue would be read as part of it
+        if (extra := path.with_name(path.name + side)).exists():
+            os.rename(extra, target.with_name(target.name + side))
+    return target
 
 
 def _outcome_row(run_id: str, outcome: dict) -> dict:

@@ -1,6 +1,9 @@
 """The catalogue's writer stands up to what happens to it: a damaged file is named with what to
-do, and several processes creating the same new catalogue at once all succeed."""
+do (and ``Catalogue.rebuild_at`` sets it aside and makes it again), several processes creating
+the same new catalogue at once all succeed, and a 'running' row whose process died reads as
+interrupted after ``mark_dead_runs``."""
 
+import json
 import multiprocessing
 import os
 import sqlite3
@@ -10,6 +13,7 @@ import pytest
 from pyexp import cli
 from pyexp import catalogue
 from pyexp.catalogue import Catalogue
+from pyexp.rundir import RunDirectory
 
 from helpers import small_catalogue
 
@@ -52,6 +56,41 @@ def test_a_run_on_a_damaged_catalogue_exits_2_naming_it(tmp_path, capsys):
     assert status == 2
     err = capsys.readouterr().err
     assert "catalog.sqlite" in err and "catalog rebuild" in err and "Traceback" not in err
+
+
+def _run_dirs(ws, n):
+    """``n`` run directories with a run.json each (no catalogue)."""
+    for k in range(n):
+        rd = RunDirectory(ws / f"run{k:02d}")
+        rd.create()
+        rd.write_record({"run_id": rd.run_id, "status": "done", "v_imp": 100.0 + k,
+                         "created_at": f"2026-01-01T00:00:{k:02d}"})
+        rd.write_outcomes([{"t": 1e4, "m_lr_ratio": 1.5, "shape_class": "elongated"}])
+
+
+@pytest.mark.parametrize("damage", [_random_bytes, _truncated])
+def test_rebuild_at_sets_a_damaged_catalogue_aside_and_makes_it_again(tmp_path, damage):
+    ws = tmp_path / "ws"
+    _run_dirs(ws, 3)
+    path = ws / "catalog.sqlite"
+    damage(path)
+    before = path.read_bytes()
+    done = Catalogue.rebuild_at(path, ws)
+    assert done.runs == 3 and done.interrupted == []
+    assert done.set_aside is not None and done.set_aside.name.startswith("catalog.sqlite.damaged-")
+    assert done.set_aside.read_bytes() == before         # nothing deleted
+    cat = Catalogue(path, readonly=True)
+    assert [r["run_id"] for r in cat.runs()] == ["run00", "run01", "run02"]
+    assert len(cat.outcomes("run01")) == 1
+    cat.close()
+
+
+def test_rebuild_at_a_sound_catalogue_sets_nothing_aside(tmp_path):
+    ws = tmp_path / "ws"
+    _run_dirs(ws, 2)
+    done = Catalogue.rebuild_at(ws / "catalog.sqlite", ws)
+    assert done.runs == 2 and done.set_aside is None
+    assert not list(ws.glob("catalog.sqlite.damaged-*"))
 
 
 def test_a_reader_of_a_damaged_catalogue_gets_the_same_error(tmp_path):
@@ -134,3 +173,79 @@ def test_a_writer_adds_missing_columns_to_an_old_catalogue_once(tmp_path):
     assert types["code_source"] == "TEXT"
 
 
+# -- 3. stale 'running' rows ------------------------------------------------------------------------
+def _running(ws, rid, pid=4242, host="somehost"):
+    rd = RunDirectory(ws / rid)
+    rd.create()
+    record = {"run_id": rid, "status": "running", "pid": pid, "host": host, "steps": 10,
+              "error": None, "created_at": "2026-01-01T00:00:00"}
+    rd.write_record(record)
+    cat = Catalogue(ws / "catalog.sqlite")
+    cat.upsert_run({k: record[k] for k in ("run_id", "status", "host", "steps", "created_at")})
+    cat.close()
+    return rd
+
+
+def test_mark_dead_runs_interrupts_only_runs_whose_lock_is_free(tmp_path):
+    ws = tmp_path / "ws"
+    dead = _running(ws, "dead01", pid=4242, host="nodeA")
+    alive = _running(ws, "alive1")
+    gone = _running(ws, "gone01")
+    (gone.path / "run.json").unlink()
+    gone.snapshot_dir.rmdir()
+    gone.path.rmdir()                              # its directory removed: nothing to judge by
+    held = alive.lock()                            # a live process computes it
+    try:
+        cat = Catalogue(ws / "catalog.sqlite")
+        marked = cat.mark_dead_runs(ws)
+        assert marked == ["dead01"]
+        row = cat.run("dead01")
+        assert row["status"] == "interrupted"
+        assert row["error"] == ("the process running it died (pid 4242 on host nodeA); "
+                                "run it again to resume")
+        assert cat.run("alive1")["status"] == "running"
+        assert cat.run("gone01")["status"] == "running"
+        assert cat.mark_dead_runs(ws) == []         # nothing left to mark
+        cat.close()
+    finally:
+        held.close()
+    record = dead.read_record()
+    assert record["status"] == "interrupted" and "pid 4242 on host nodeA" in record["error"]
+    assert record["steps"] == 10                   # the rest of the record kept
+    assert alive.read_record()["status"] == "running"
+    alive.lock().close()                           # the lock of the dead run was released again
+    dead.lock().close()
+
+
+def test_mark_dead_runs_takes_the_finished_record_of_a_run_that_ended_meanwhile(tmp_path):
+    # the row says running, but the run finished between the row and the look at its lock:
+    # its own record wins, it is not marked interrupted
+    ws = tmp_path / "ws"
+    rd = _running(ws, "ended1")
+    rd.write_record(dict(rd.read_record(), status="done", steps=99))
+    cat = Catalogue(ws / "catalog.sqlite")
+    assert cat.mark_dead_runs(ws) == []
+    assert cat.run("ended1")["status"] == "done" and cat.run("ended1")["steps"] == 99
+    cat.close()
+
+
+def test_mark_dead_runs_with_a_damaged_run_json_marks_the_row_and_names_the_file(tmp_path):
+    ws = tmp_path / "ws"
+    rd = _running(ws, "broken")
+    rd.record_path.write_text('{"run_id": "broken", "sta')
+    cat = Catalogue(ws / "catalog.sqlite")
+    assert cat.mark_dead_runs(ws) == ["broken"]
+    row = cat.run("broken")
+    assert row["status"] == "interrupted" and str(rd.record_path) in row["error"]
+    cat.close()
+    assert rd.record_path.read_text() == '{"run_id": "broken", "sta'   # left for the user to see
+
+
+def test_rebuild_at_interrupts_the_dead_runs_it_finds(tmp_path):
+    ws = tmp_path / "ws"
+    _run_dirs(ws, 1)
+    rd = _running(ws, "dead02", pid=7, host="nodeB")
+    (ws / "catalog.sqlite").unlink()
+    done = Catalogue.rebuild_at(ws / "catalog.sqlite", ws)
+    assert done.runs == 2 and done.interrupted == ["dead02"]
+    assert json.loads(rd.record_path.read_text())["status"] == "interrupted"
