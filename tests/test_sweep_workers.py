@@ -1,0 +1,112 @@
+"""A sweep whose client is killed (kill -9) leaves no worker behind, and the same sweep run
+again completes its runs (issue 20: before, the workers went on computing, holding the runs'
+locks, and then hung for ever; the next sweep reported those runs as RunBusy)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pyexp import cli
+
+# two runs of 300 particles, ~10 s each on one core: still running when the client is killed
+# a few seconds in, short enough for the resume to finish them quickly
+SWEEP = ["sweep", "--quiet", "--v-imp", "100,200", "--theta", "15", "--n", "300", "--seeds", "1",
+         "--t-end", "30000", "--snapshots", "2", "--set", "output.chunk_steps=20", "--workers", "2"]
+#: how long the workers of a killed client may take to go (SIGTERM, checkpoint at the end of
+#: a 20-step chunk, exit)
+GONE_WITHIN_S = 20.0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:         # someone else's process under a reused pid: not ours
+        return False
+    try:                             # a zombie (exited, not yet reaped) has gone too
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return True                  # no /proc (not Linux): kill(pid, 0) succeeded
+
+
+def _records(ws):
+    records = {}
+    for path in ws.glob("*/run.json"):
+        try:
+            records[path.parent.name] = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):   # written at this moment (atomic rename)
+            pass
+    return records
+
+
+def _log_rows(run_dir) -> int:
+    log = run_dir / "conserved.csv"
+    return len(log.read_text().splitlines()) if log.exists() else 0
+
+
+@pytest.fixture()
+def env(tmp_path, monkeypatch):
+    monkeypatch.setenv("PYEXP_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    return tmp_path / "ws"
+
+
+def test_killing_the_sweep_client_stops_its_workers_and_a_rerun_completes_the_runs(env, capsys):
+    args = SWEEP + ["--workspace", str(env)]
+    client = subprocess.Popen([sys.executable, "-m", "pyexp", *args], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    worker_pids = []
+    try:
+        # both runs in their time loop (a few log rows each), then kill -9 the client alone
+        deadline = time.time() + 60
+        while time.time() < deadline and client.poll() is None:
+            records = _records(env)
+            running = [r for r in records.values() if r.get("status") == "running"
+                       and _log_rows(env / r["run_id"]) >= 4]
+            if len(running) == 2:
+                worker_pids = [r["pid"] for r in running]
+                break
+            time.sleep(0.05)
+        assert client.poll() is None, f"the sweep ended before it could be killed:\n" \
+                                      f"{client.communicate()[0]}"
+        assert len(worker_pids) == 2, f"the two runs were not both running: {_records(env)}"
+        assert client.pid not in worker_pids
+        client.send_signal(signal.SIGKILL)
+        client.wait()
+
+        deadline = time.time() + GONE_WITHIN_S
+        while time.time() < deadline and any(_alive(p) for p in worker_pids):
+            time.sleep(0.1)
+        left = [p for p in worker_pids if _alive(p)]
+        assert not left, f"workers {left} still alive {GONE_WITHIN_S:g} s after their client died"
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait()
+        for pid in worker_pids:                    # on failure: leave nothing running behind
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+    # each worker stopped at the end of a chunk: interrupted, with a checkpoint to resume from
+    records = _records(env)
+    assert len(records) == 2
+    for rid, rec in records.items():
+        assert rec["status"] == "interrupted", (rid, rec["status"], rec.get("error"))
+        assert "SIGTERM" in (rec.get("error") or ""), rec.get("error")
+        assert (env / rid / "checkpoint.hdf5").exists()
+        assert rec["t"] < 30000.0
+
+    # the same sweep again: both runs resumed and finished, none busy
+    status = cli.main(args)
+    out = capsys.readouterr().out
+    assert status == 0, out
+    assert "2 runs, 0 already done, 2 computed, 0 failed" in out, out
+    assert "RunBusy" not in out
+    assert all(r["status"] == "done" for r in _records(env).values())
