@@ -8,6 +8,14 @@ are skipped (their rows are refreshed from their run directories); interrupted o
 their checkpoints. A run whose worker is lost is retried (Dask reschedules it; the local engine
 resubmits it up to ``retries`` times), resuming from its last checkpoint.
 
+Workers do not outlive their client. A local-engine worker has a guard process watching the
+client (``_start_guard``): when the client dies (even by kill -9) the worker is sent SIGTERM,
+so its run checkpoints at the end of its chunk and is recorded ``interrupted``, and the worker
+exits; one still there ``ORPHAN_GRACE_S`` later (a chunk or a write that does not end) is
+killed. Dask's workers are stopped by their nannies when the client's LocalCluster goes (see
+``_dask``). A run still locked when a sweep starts (a worker of a killed sweep finishing its
+checkpoint) is tried again for up to ``BUSY_WAIT_S`` before it is reported busy.
+
 On a SLURM cluster (dask-jobqueue; see README.md):
 
     from dask_jobqueue import SLURMCluster
@@ -22,7 +30,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import subprocess
 import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -33,7 +45,17 @@ from . import config as cfg
 from .catalogue import Catalogue, row_of_record
 from .rundir import check_workspace, done_record, workspace_path
 
-__all__ = ["grid", "sweep", "SweepReport"]
+__all__ = ["grid", "sweep", "SweepReport", "ORPHAN_GRACE_S", "BUSY_WAIT_S"]
+
+#: seconds a local worker whose client has died has, after its SIGTERM, to checkpoint and exit
+#: before it is killed (SIGKILL: its run then resumes from its previous checkpoint). The run
+#: sees the SIGTERM at the end of its chunk: a chunk longer than this loses that work.
+ORPHAN_GRACE_S = 50.0
+#: seconds from a sweep's start during which a run found locked (RunBusy) is tried again: a
+#: worker of a killed sweep may still be checkpointing it. Longer than ORPHAN_GRACE_S, so that
+#: a sweep started right after a kill finds every such worker gone.
+BUSY_WAIT_S = 60.0
+_BUSY_POLL_S = 0.5
 
 
 def grid(base: cfg.RunConfig, v_imp=None, theta_imp=None, n_total=None, friction_angle=None,
@@ -70,18 +92,41 @@ class SweepReport:
     stale_kept: list = None       # ids of done runs made by other code, counted as done
 
 
-def _run_one(config_tables: dict, workspace: str, threads: int, allow_code_change: bool = False) -> dict:
-    """Worker side: run one configuration, catalogue off; return its record and outcomes."""
+def _run_one(config_tables: dict, workspace: str, threads: int, allow_code_change: bool = False,
+             busy_until: float = 0.0) -> dict:
+    """Worker side: run one configuration, catalogue off; return its record and outcomes. A
+    run locked by another process is tried again until ``busy_until`` (time.time())."""
     from . import config as cfg_  # noqa: PLC0415
     from . import simulation  # noqa: PLC0415
     from .memory import return_freed_memory_to_os  # noqa: PLC0415
 
+    _exit_if_orphaned()             # a task still queued when the client died: not started
     return_freed_memory_to_os()
     conf = cfg_.from_dict(config_tables)
-    result = simulation.run(conf, workspace, threads=threads, progress=False, catalogue=False,
-                            allow_code_change=allow_code_change)
+    try:
+        result = _when_free(lambda: simulation.run(
+            conf, workspace, threads=threads, progress=False, catalogue=False,
+            allow_code_change=allow_code_change), busy_until)
+    finally:
+        # the run stopped (interrupted by the SIGTERM of a dead client, or ended): with no
+        # client to take the result, the worker would wait for the next task for ever
+        _exit_if_orphaned()
     record = json.loads((result.run_dir / "run.json").read_text())
     return {"record": record, "outcomes": result.outcomes, "status": result.status}
+
+
+def _when_free(call, busy_until: float):
+    """``call()``, tried again while it raises RunBusy and ``busy_until`` has not passed."""
+    from .rundir import RunBusy  # noqa: PLC0415
+
+    while True:
+        try:
+            return call()
+        except RunBusy as exc:
+            if time.time() >= busy_until:
+                raise RunBusy(f"{exc}; still locked {BUSY_WAIT_S:g} s after the sweep "
+                              "started") from exc
+        time.sleep(_BUSY_POLL_S)
 
 
 def _record_in_catalogue(cat: Catalogue, payload: dict) -> None:
@@ -120,6 +165,7 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     configs = list(configs)
     for conf in configs:
         simulation.validate(conf)
+    busy_until = time.time() + BUSY_WAIT_S
     ws = workspace_path(workspace)
     check_workspace(ws)
     cat = Catalogue(ws / "catalog.sqlite")
@@ -133,7 +179,8 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
                 now_id = simulation.current_run_id(old)
                 if now_id in wanted and now_id != old.name:
                     try:
-                        superseded.append((old.name, simulation.supersede(old)))
+                        superseded.append((old.name, _when_free(
+                            lambda old=old: simulation.supersede(old), busy_until)))
                     except simulation.RunBusy as exc:
                         failed.append((old.name, str(exc)))
         for conf in configs:
@@ -146,7 +193,8 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
                 continue
             if recompute_stale and (stale or problem):
                 try:
-                    superseded.append((run_dir.name, simulation.supersede(run_dir)))
+                    superseded.append((run_dir.name, _when_free(
+                        lambda: simulation.supersede(run_dir), busy_until)))
                 except simulation.RunBusy as exc:
                     failed.append((run_dir.name, str(exc)))
                     continue
@@ -165,10 +213,11 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         tables = [cfg.resolved_tables(c) for c in todo]
         bar = _Bar(progress, len(configs), skipped)
         if engine == "local":
-            finished = _local(tables, str(ws), workers, threads_per_run, retries, allow_code_change)
+            finished = _local(tables, str(ws), workers, threads_per_run, retries, allow_code_change,
+                              busy_until)
         else:
             finished = _dask(tables, str(ws), workers, threads_per_run, scheduler, retries,
-                             allow_code_change)
+                             allow_code_change, busy_until)
         # each run is catalogued as it finishes (not when the whole sweep has), so that the
         # catalogue and the progress bar follow a sweep of hours, and an interrupted one loses
         # nothing from its catalogue either
@@ -211,7 +260,7 @@ class _Bar:
             self.bar.close()
 
 
-def _local(tables, workspace, workers, threads, retries, allow_code_change=False):
+def _local(tables, workspace, workers, threads, retries, allow_code_change=False, busy_until=0.0):
     """A process pool (spawned processes: OpenMP does not survive fork), yielding (index,
     record or exception) as the runs finish. A broken pool (a lost worker) is rebuilt and the
     unfinished runs resubmitted, up to ``retries`` times."""
@@ -222,8 +271,9 @@ def _local(tables, workspace, workers, threads, retries, allow_code_change=False
     context = multiprocessing.get_context("spawn")
     while pending:
         with ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                                 initializer=_worker_init, initargs=(threads,)) as pool:
-            futures = {pool.submit(_run_one, tables[i], workspace, threads, allow_code_change): i
+                                 initializer=_worker_init, initargs=(threads, os.getpid())) as pool:
+            futures = {pool.submit(_run_one, tables[i], workspace, threads, allow_code_change,
+                                   busy_until): i
                        for i in pending}
             lost = []
             try:
@@ -256,11 +306,88 @@ def _completed_in_pool(futures, attempts, retries, lost):
         yield i, payload
 
 
-def _worker_init(threads):
+def _worker_init(threads, client_pid):
     os.environ["OMP_NUM_THREADS"] = str(threads)
+    global _CLIENT_PID  # noqa: PLW0603  (one per worker process, read by _exit_if_orphaned)
+    _CLIENT_PID = client_pid
+    _start_guard(client_pid)
 
 
-def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_change=False):
+#: pid of the client of a local-engine worker (None elsewhere: in the client, on Dask)
+_CLIENT_PID = None
+_GUARD = None           # the guard process, kept referenced (and reaped) for the worker's life
+
+# The guard of one worker (a process of its own: the kernels hold the GIL for a whole chunk,
+# so a thread of the worker could not act while one runs, nor bound how long it takes). It
+# waits on two pipes: the client's (multiprocessing's parent sentinel: end of file when the
+# client has died, however) and the worker's (end of file when the worker has exited). When
+# the client has gone it sends the worker SIGTERM, once (a second one could arrive after the
+# run's handler is removed and kill it while it writes its final checkpoint), and SIGKILL if
+# the worker is still there after the grace time.
+_GUARD_SOURCE = """
+import os, select, signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C: the client and the worker stop the runs
+client, worker, pid, grace = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
+while True:
+    ready = select.select([client, worker], [], [])[0]
+    if worker in ready:
+        sys.exit(0)
+    if not os.read(client, 4096):
+        break
+try:
+    os.kill(pid, signal.SIGTERM)
+    if not select.select([worker], [], [], grace)[0]:
+        os.kill(pid, signal.SIGKILL)
+except ProcessLookupError:
+    pass
+"""
+
+
+def _start_guard(client_pid: int) -> None:
+    """Starts the guard process of this worker (see _GUARD_SOURCE); where it cannot be started,
+    a thread that sends SIGTERM once the parent pid has changed (acts between chunks only)."""
+    import multiprocessing  # noqa: PLC0415
+
+    global _GUARD  # noqa: PLW0603
+    if os.getppid() != client_pid:
+        os.kill(os.getpid(), signal.SIGTERM)      # the client died before this worker started
+        return
+    parent = multiprocessing.parent_process()     # set in a spawned process, as here
+    if parent is None:
+        threading.Thread(target=_poll_parent, args=(client_pid,), daemon=True,
+                         name="pyexp-orphan-poll").start()
+        return
+    alive_r, alive_w = os.pipe()      # alive_w stays open in this worker (not inherited) until it exits
+    try:
+        _GUARD = subprocess.Popen(
+            [sys.executable, "-I", "-S", "-c", _GUARD_SOURCE, str(parent.sentinel), str(alive_r),
+             str(os.getpid()), str(ORPHAN_GRACE_S)],
+            pass_fds=(parent.sentinel, alive_r), stdin=subprocess.DEVNULL)
+    except OSError as exc:
+        os.close(alive_w)
+        print(f"pyexp sweep: worker {os.getpid()}: cannot start its guard process ({exc}); it "
+              "stops within a chunk of its client's death instead", file=sys.stderr)
+        threading.Thread(target=_poll_parent, args=(client_pid,), daemon=True,
+                         name="pyexp-orphan-poll").start()
+    finally:
+        os.close(alive_r)
+
+
+def _poll_parent(client_pid: int) -> None:
+    while os.getppid() == client_pid:
+        time.sleep(1.0)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _exit_if_orphaned() -> None:
+    """Ends a local-engine worker whose client has died (its parent pid is no longer the
+    client's): nothing is left to take its results or give it tasks."""
+    if _CLIENT_PID is not None and os.getppid() != _CLIENT_PID:
+        os._exit(0)
+
+
+def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_change=False,
+          busy_until=0.0):
     from dask.distributed import Client, LocalCluster  # noqa: PLC0415
     from dask.distributed import as_completed as as_completed_dask  # noqa: PLC0415
 
@@ -273,7 +400,7 @@ def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_ch
                                env={"OMP_NUM_THREADS": str(threads)})
         client = Client(cluster)
     try:
-        futures = {client.submit(_run_one, t, workspace, threads, allow_code_change,
+        futures = {client.submit(_run_one, t, workspace, threads, allow_code_change, busy_until,
                                  retries=retries, pure=False,
                                  key=f"run-{cfg.run_id(cfg.from_dict(t))}"): i
                    for i, t in enumerate(tables)}

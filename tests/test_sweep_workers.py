@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -34,6 +35,18 @@ def _alive(pid: int) -> bool:
             return f.read().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return True                  # no /proc (not Linux): kill(pid, 0) succeeded
+
+
+def _children(pid: int) -> list:
+    """The pids of the child processes of ``pid`` (a worker's guard), from /proc ([] elsewhere)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):   # gone meanwhile
+            pass
+    return found
 
 
 def _records(ws):
@@ -78,19 +91,22 @@ def test_killing_the_sweep_client_stops_its_workers_and_a_rerun_completes_the_ru
                                       f"{client.communicate()[0]}"
         assert len(worker_pids) == 2, f"the two runs were not both running: {_records(env)}"
         assert client.pid not in worker_pids
+        guards = [c for p in worker_pids for c in _children(p)]     # gone with their workers
         client.send_signal(signal.SIGKILL)
         client.wait()
 
         deadline = time.time() + GONE_WITHIN_S
-        while time.time() < deadline and any(_alive(p) for p in worker_pids):
+        while time.time() < deadline and any(_alive(p) for p in worker_pids + guards):
             time.sleep(0.1)
         left = [p for p in worker_pids if _alive(p)]
         assert not left, f"workers {left} still alive {GONE_WITHIN_S:g} s after their client died"
+        left = [p for p in guards if _alive(p)]
+        assert not left, f"processes {left} of the workers still alive after them"
     finally:
         if client.poll() is None:
             client.kill()
             client.wait()
-        for pid in worker_pids:                    # on failure: leave nothing running behind
+        for pid in worker_pids:                    # on failure: leave no worker running behind
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
 
