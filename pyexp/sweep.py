@@ -12,9 +12,10 @@ Workers do not outlive their client. A local-engine worker has a guard process w
 client (``_start_guard``): when the client dies (even by kill -9) the worker is sent SIGTERM,
 so its run checkpoints at the end of its chunk and is recorded ``interrupted``, and the worker
 exits; one still there ``ORPHAN_GRACE_S`` later (a chunk or a write that does not end) is
-killed. Dask's workers are stopped by their nannies when the client's LocalCluster goes (see
-``_dask``). A run still locked when a sweep starts (a worker of a killed sweep finishing its
-checkpoint) is tried again for up to ``BUSY_WAIT_S`` before it is reported busy.
+killed. The worker processes of the Dask engine's LocalCluster are children of the client
+and leave at once when it dies (distributed's own watch of the parent: ``os._exit``, no
+checkpoint; see ``_dask``). A run still locked when a sweep starts (a worker of a killed sweep
+finishing its checkpoint) is tried again for up to ``BUSY_WAIT_S`` before it is reported busy.
 
 On a SLURM cluster (dask-jobqueue; see README.md):
 
@@ -124,8 +125,8 @@ def _when_free(call, busy_until: float):
             return call()
         except RunBusy as exc:
             if time.time() >= busy_until:
-                raise RunBusy(f"{exc}; still locked {BUSY_WAIT_S:g} s after the sweep "
-                              "started") from exc
+                raise RunBusy(f"{exc}; still locked at the end of the sweep's wait for it "
+                              f"(sweep.BUSY_WAIT_S = {BUSY_WAIT_S:g} s from its start)") from exc
         time.sleep(_BUSY_POLL_S)
 
 
@@ -327,7 +328,8 @@ _GUARD = None           # the guard process, kept referenced (and reaped) for th
 _GUARD_SOURCE = """
 import os, select, signal, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C: the client and the worker stop the runs
-client, worker, pid, grace = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
+client, worker, pid = (int(a) for a in sys.argv[1:4])
+grace = float(sys.argv[4])
 while True:
     ready = select.select([client, worker], [], [])[0]
     if worker in ready:
@@ -357,7 +359,8 @@ def _start_guard(client_pid: int) -> None:
         threading.Thread(target=_poll_parent, args=(client_pid,), daemon=True,
                          name="pyexp-orphan-poll").start()
         return
-    alive_r, alive_w = os.pipe()      # alive_w stays open in this worker (not inherited) until it exits
+    # alive_w stays open in this worker until it exits (not inherited: os.pipe's fds are not)
+    alive_r, alive_w = os.pipe()
     try:
         _GUARD = subprocess.Popen(
             [sys.executable, "-I", "-S", "-c", _GUARD_SOURCE, str(parent.sentinel), str(alive_r),
@@ -391,6 +394,14 @@ def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_ch
     from dask.distributed import Client, LocalCluster  # noqa: PLC0415
     from dask.distributed import as_completed as as_completed_dask  # noqa: PLC0415
 
+    # A LocalCluster's worker processes are the client's children; distributed
+    # (process.AsyncProcess._immediate_exit_when_closed) ends each with os._exit as soon as its
+    # parent has gone, even by kill -9 (seen within 0.2 s with distributed 2026.11, chunks of
+    # 20 steps; a chunk in the kernels delays it to the chunk's end). That exit writes no
+    # checkpoint and leaves run.json 'running': the next sweep resumes from the last periodic
+    # checkpoint (output.checkpoint_interval) or starts the run again. The run's SIGTERM
+    # handler is not there to help: Dask runs tasks in threads, where none can be installed.
+    # Workers of an existing scheduler (``scheduler``) belong to it and are left alone.
     cluster = None
     if scheduler:
         client = Client(scheduler)

@@ -7,12 +7,14 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from pyexp import cli
+from pyexp import cli, config as cfg, sweep
+from pyexp.rundir import RunDirectory
 
 # two runs of 300 particles, ~10 s each on one core: still running when the client is killed
 # a few seconds in, short enough for the resume to finish them quickly
@@ -126,3 +128,50 @@ def test_killing_the_sweep_client_stops_its_workers_and_a_rerun_completes_the_ru
     assert "2 runs, 0 already done, 2 computed, 0 failed" in out, out
     assert "RunBusy" not in out
     assert all(r["status"] == "done" for r in _records(env).values())
+
+
+
+# --- a run locked when the sweep starts ---------------------------------------------------------
+
+SHORT = cfg.from_dict({"impact": {"n_total": 300, "v_imp": 100.0, "theta_imp": 15.0, "seed": 1},
+                       "output": {"t_end": 300.0, "snapshots": 2, "chunk_steps": 20}})
+
+
+def _locked(ws):
+    """The lock of SHORT's run directory, held here as a worker of a killed sweep that is still
+    checkpointing the run would hold it; close the handle to release it."""
+    rd = RunDirectory(ws / cfg.run_id(SHORT))
+    rd.create()
+    return rd.lock()
+
+
+def test_a_run_locked_at_the_start_is_waited_for_and_then_computed(env):
+    ws = env
+    ws.mkdir()
+    handle = _locked(ws)
+    release = threading.Timer(3.0, handle.close)        # the dying worker is done after 3 s
+    release.start()
+    try:
+        report = sweep.sweep([SHORT], ws, engine="local", workers=1, progress=False)
+    finally:
+        release.cancel()
+        handle.close()
+    assert report.failed == [] and report.computed == 1, report.failed
+    assert report.records[0]["status"] == "done"
+
+
+def test_a_run_locked_for_longer_than_the_wait_is_reported_busy(env, monkeypatch):
+    ws = env
+    ws.mkdir()
+    monkeypatch.setattr(sweep, "BUSY_WAIT_S", 1.0)
+    handle = _locked(ws)
+    try:
+        started = time.time()
+        report = sweep.sweep([SHORT], ws, engine="local", workers=1, progress=False)
+    finally:
+        handle.close()
+    assert len(report.failed) == 1, report.failed
+    rid, error = report.failed[0]
+    assert rid == cfg.run_id(SHORT)
+    assert error.startswith("RunBusy: ") and "still locked at the end of the sweep's wait" in error
+    assert time.time() - started < 30
