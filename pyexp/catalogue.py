@@ -32,7 +32,7 @@ import random
 import re
 import sqlite3
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import sqlite_utils
@@ -121,6 +121,7 @@ class Rebuilt:
     runs: int                       #: run directories catalogued
     set_aside: Path | None          #: where the damaged catalogue was moved, or None
     interrupted: list               #: run ids found 'running' whose process had died
+    unreadable: list = field(default_factory=list)   #: run directories left out, and why
 
 
 class Catalogue:
@@ -270,18 +271,22 @@ class Catalogue:
     def rebuild(self, workspace) -> int:
         """Recreates both tables from the run directories under ``workspace`` (each with a
         ``run.json``), in one transaction: on any failure the catalogue stays as it was. Returns
-        the number of runs found."""
+        the number of runs found. A run directory whose run.json or outcomes.json cannot be read
+        is left out and named in ``self.unreadable`` (a run of it sets the file aside and
+        computes the run again)."""
         self._writable()
-        runs, outcomes = [], []
+        runs, outcomes, self.unreadable = [], [], []
         for record_path in sorted(Path(workspace).glob("*/run.json")):
+            outcomes_path = record_path.with_name("outcomes.json")
             try:
                 record = json.loads(record_path.read_text())
-            except (OSError, json.JSONDecodeError):
+                measured = json.loads(outcomes_path.read_text()) if outcomes_path.exists() else []
+                run_id = record["run_id"]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                self.unreadable.append(f"{record_path.parent}: {type(exc).__name__}: {exc}")
                 continue
-            outcomes_path = record_path.with_name("outcomes.json")
-            measured = json.loads(outcomes_path.read_text()) if outcomes_path.exists() else []
             runs.append(_clean(row_of_record(record)))
-            outcomes += [_outcome_row(record["run_id"], o) for o in measured]
+            outcomes += [_outcome_row(run_id, o) for o in measured]
         conn = self.db.conn
         with _damage_named(self.path), conn:   # one transaction: committed at the end, or rolled back
             conn.execute("DELETE FROM outcomes")
@@ -309,7 +314,7 @@ class Catalogue:
             interrupted = cat.mark_dead_runs(workspace)
         finally:
             cat.close()
-        return Rebuilt(n, set_aside, interrupted)
+        return Rebuilt(n, set_aside, interrupted, cat.unreadable)
 
     def mark_dead_runs(self, workspace) -> list:
         """Marks 'interrupted' each 'running' run whose process has died, in its row and its

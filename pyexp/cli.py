@@ -300,54 +300,78 @@ def _table(rows, columns):
     return "\n".join(lines)
 
 
+def _rebuild(args) -> int:
+    from .catalogue import Catalogue
+
+    ws = _workspace(args)
+    done = Catalogue.rebuild_at(ws / "catalog.sqlite", ws)
+    if done.set_aside:
+        print(f"the catalogue was damaged: moved aside to {done.set_aside}")
+    print(f"catalogue rebuilt from {done.runs} run directories under {ws.resolve()}")
+    for rid in done.interrupted:
+        print(f"  {rid}: its process had died: now interrupted (run it again to resume)")
+    for line in done.unreadable:
+        print(f"  left out, cannot be read: {line} (`pyexp run` of its configuration sets the "
+              "damaged file aside and computes the run again)")
+    return 0
+
+
 def cmd_catalog(args) -> int:
+    from .catalogue import CatalogueDamaged
+
     try:
+        if args.action == "rebuild":
+            return _rebuild(args)
         cat = _catalogue(args)
     except (FileNotFoundError, ValueError) as exc:
         return _fail_input(str(exc))
     try:
-        if args.action == "list":
-            if args.stale:
-                from . import provenance
-
-                here = provenance.code_source()
-                rows = cat.made_by_other_code(here)
-                print(f"{len(rows)} runs made by other code than the installed "
-                      f"{provenance.code_revision()} (sources {here}); `pyexp sweep ... "
-                      "--recompute-stale` over their conditions moves them to "
-                      "WORKSPACE/superseded/ and computes them again")
-            else:
-                rows = cat.final_table()
-            print(_table(rows, _LIST_COLUMNS + (("code_revision",) if args.stale else ())))
-        elif args.action == "show":
-            if not args.arg:
-                return _fail_input("catalog show needs a run id")
-            row = cat.find_run(args.arg)
-            if row is None:
-                return _fail_input(f"no run {args.arg!r} in the catalogue")
-            row = {k: v for k, v in row.items() if k != "config_json"}
-            print(json.dumps({"run": row, "outcomes": cat.outcomes(row["run_id"])}, indent=1))
-        elif args.action == "query":
-            if not args.arg:
-                return _fail_input("catalog query needs an SQL statement")
-            try:
-                rows = cat.read_query(args.arg)
-            except ValueError as exc:
-                return _fail_input(str(exc))
-            print(_table(rows, list(rows[0])) if rows else "(no rows)")
-        elif args.action == "export":
-            if not args.arg:
-                return _fail_input("catalog export needs a file name ending in .csv or .json")
-            try:
-                n = cat.export(args.arg)
-            except (ValueError, OSError) as exc:
-                return _fail_input(str(exc))
-            print(f"{n} runs written to {Path(args.arg).resolve()}")
-        elif args.action == "rebuild":
-            n = cat.rebuild(_workspace(args))
-            print(f"catalogue rebuilt from {n} run directories under {_workspace(args).resolve()}")
+        return _catalog_action(args, cat)
+    except CatalogueDamaged as exc:
+        return _fail_input(str(exc))
     finally:
         cat.close()
+
+
+def _catalog_action(args, cat) -> int:
+    """One catalogue action but rebuild, on a read-only catalogue."""
+    if args.action == "list":
+        if args.stale:
+            from . import provenance
+
+            here = provenance.code_source()
+            rows = cat.made_by_other_code(here)
+            print(f"{len(rows)} runs made by other code than the installed "
+                  f"{provenance.code_revision()} (sources {here}); `pyexp sweep ... "
+                  "--recompute-stale` over their conditions moves them to "
+                  "WORKSPACE/superseded/ and computes them again")
+        else:
+            rows = cat.final_table()
+        print(_table(rows, _LIST_COLUMNS + (("code_revision",) if args.stale else ())))
+    elif args.action == "show":
+        if not args.arg:
+            return _fail_input("catalog show needs a run id")
+        row = cat.find_run(args.arg)
+        if row is None:
+            return _fail_input(f"no run {args.arg!r} in the catalogue")
+        row = {k: v for k, v in row.items() if k != "config_json"}
+        print(json.dumps({"run": row, "outcomes": cat.outcomes(row["run_id"])}, indent=1))
+    elif args.action == "query":
+        if not args.arg:
+            return _fail_input("catalog query needs an SQL statement")
+        try:
+            rows = cat.read_query(args.arg)
+        except ValueError as exc:
+            return _fail_input(str(exc))
+        print(_table(rows, list(rows[0])) if rows else "(no rows)")
+    elif args.action == "export":
+        if not args.arg:
+            return _fail_input("catalog export needs a file name ending in .csv or .json")
+        try:
+            n = cat.export(args.arg)
+        except (ValueError, OSError) as exc:
+            return _fail_input(str(exc))
+        print(f"{n} runs written to {Path(args.arg).resolve()}")
     return 0
 
 

@@ -294,26 +294,37 @@ def run(config: RunConfig, workspace=None, threads: int | None = None, progress:
     done = _finished(rd.path)
     if done is not None:
         return done
-    rd.create()
-    lock = rd.lock()
+    # a damaged catalogue is refused (CatalogueDamaged, exit 2) before anything is made
+    cat = Catalogue(ws / "catalog.sqlite") if catalogue else None
     try:
-        if not allow_code_change:
-            problem = checkpoint_code_problem(rd.path)
-            if problem:
-                raise CodeChanged(problem)
-        if problem := schedule_problem(rd.path, config):        # recorded meanwhile
-            raise ScheduleChanged(problem)
-        restart = _set_aside_damage(rd)
-        if (done := _finished(rd.path)) is not None:
-            return done
-        if threads is not None:
-            sph.set_threads(threads)
-        job = _Run(config, rd, ws / "catalog.sqlite" if catalogue else None)
-        if restart:
-            job.record.setdefault("restarts", []).append({"at": _now(), "reason": restart})
-        return _run_locked(job, progress, max_wall_seconds)
+        rd.create()
+        lock = rd.lock()
+        try:
+            return _run_in(rd, config, cat, threads, progress, max_wall_seconds, allow_code_change)
+        finally:
+            lock.close()
     finally:
-        lock.close()
+        if cat is not None:
+            cat.close()
+
+
+def _run_in(rd, config, cat, threads, progress, max_wall_seconds, allow_code_change):
+    """``run`` once the run directory is locked: the checks that need the lock, then the run."""
+    if not allow_code_change:
+        problem = checkpoint_code_problem(rd.path)
+        if problem:
+            raise CodeChanged(problem)
+    if problem := schedule_problem(rd.path, config):        # recorded meanwhile
+        raise ScheduleChanged(problem)
+    restart = _set_aside_damage(rd)
+    if (done := _finished(rd.path)) is not None:
+        return done
+    if threads is not None:
+        sph.set_threads(threads)
+    job = _Run(config, rd, cat)
+    if restart:
+        job.record.setdefault("restarts", []).append({"at": _now(), "reason": restart})
+    return _run_locked(job, progress, max_wall_seconds)
 
 
 def _set_aside_damage(rd: RunDirectory) -> str | None:
@@ -420,7 +431,7 @@ class _Run:
     """One run while it is computed: its configuration, run directory, state, outcomes and
     run.json record, and the writes that keep the directory consistent with the state."""
 
-    def __init__(self, config: RunConfig, rd: RunDirectory, catalogue_path: Path | None):
+    def __init__(self, config: RunConfig, rd: RunDirectory, catalogue: Catalogue | None):
         self.config, self.rd = config, rd
         self.record = rd.read_record()
         self.resolved = resolved(config)
@@ -432,11 +443,7 @@ class _Run:
         self.schedule = None
         self.started = time.perf_counter()
         self.wall_before = float(self.record.get("wall_seconds") or 0.0)
-        self.cat = Catalogue(catalogue_path) if catalogue_path is not None else None
-
-    def close(self):
-        if self.cat is not None:
-            self.cat.close()
+        self.cat = catalogue
 
     def wall(self) -> float:
         return self.wall_before + time.perf_counter() - self.started
@@ -626,23 +633,20 @@ class _Run:
 
 
 def _run_locked(job: _Run, progress: bool, max_wall_seconds) -> RunResult:
+    job.open_record()           # raises before any record is written: nothing to mark failed
     try:
-        job.open_record()       # raises before any record is written: nothing to mark failed
-        try:
-            job.resume_or_start(progress)
-            job.write_due_snapshots()
-            return job.finish(_advance(job, progress, max_wall_seconds))
-        except (RunFailed, sph.KernelError) as exc:
-            return job.failed(exc)
-        except OSError as exc:          # a write failed: disk full, a file-size limit
-            return job.write_failed(exc)
-        except BaseException as exc:
-            # an unexpected error or KeyboardInterrupt outside the loop: record it, then re-raise
-            job.save("failed", wall_seconds=job.wall(), error=f"{type(exc).__name__}: {exc}",
-                     finished_at=_now())
-            raise
-    finally:
-        job.close()
+        job.resume_or_start(progress)
+        job.write_due_snapshots()
+        return job.finish(_advance(job, progress, max_wall_seconds))
+    except (RunFailed, sph.KernelError) as exc:
+        return job.failed(exc)
+    except OSError as exc:              # a write failed: disk full, a file-size limit
+        return job.write_failed(exc)
+    except BaseException as exc:
+        # an unexpected error or KeyboardInterrupt outside the loop: record it, then re-raise
+        job.save("failed", wall_seconds=job.wall(), error=f"{type(exc).__name__}: {exc}",
+                 finished_at=_now())
+        raise
 
 
 def _advance(job: _Run, progress: bool, max_wall_seconds) -> _Stop | None:

@@ -170,6 +170,9 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     ws = workspace_path(workspace)
     check_workspace(ws)
     cat = Catalogue(ws / "catalog.sqlite")
+    for rid in cat.mark_dead_runs(ws):        # 'running' rows of processes that died
+        print(f"sweep: run {rid}: its process had died; marked interrupted (resumed below if "
+              "it is one of this sweep's)", file=sys.stderr)
     records, failed, todo, skipped, superseded, stale_kept = [], [], [], 0, [], []
     try:
         if recompute_stale:

@@ -1,5 +1,5 @@
 """A sweep whose client is killed (kill -9) leaves no worker behind, and the same sweep run
-again completes its runs (issue 20: before, the workers went on computing, holding the runs'
+again completes its runs (before, the workers went on computing, holding the runs'
 locks, and then hung for ever; the next sweep reported those runs as RunBusy)."""
 
 import json
