@@ -157,3 +157,38 @@ def test_the_read_only_final_table_names_every_column_of_the_writer(ws):
         ro.close()
         rw.close()
     assert set(RUN_COLUMNS) >= {"n_requested", "m_target"}
+
+
+def _read_only_mounts_work() -> bool:
+    import subprocess
+
+    try:
+        return subprocess.run(["unshare", "-rm", "true"], capture_output=True).returncode == 0
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _read_only_mounts_work(),
+                    reason="needs `unshare -rm` (user and mount namespaces) for a read-only mount")
+def test_every_reader_works_on_a_catalogue_on_a_read_only_file_system(ws, tmp_path):
+    # before: `catalog list` and `plot map` failed there ("attempt to write a readonly database")
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    out.mkdir()
+    readers = [["catalog", "list"], ["catalog", "show", "run03"],
+               ["catalog", "query", "SELECT COUNT(*) AS n FROM runs"],
+               ["catalog", "export", str(out / "all.json")],
+               ["plot", "map", "--out", str(out / "map.png")]]
+    import shlex
+
+    script = (f"mount --bind {ws} {ws} && mount -o remount,bind,ro {ws} && "
+              f"! touch {ws}/probe 2>/dev/null && " + " && ".join(
+                  shlex.join([sys.executable, "-m", "pyexp", *r, "--workspace", str(ws)])
+                  for r in readers))
+    done = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "run15" in done.stdout and "16 runs written" in done.stdout
+    assert (out / "map.png").stat().st_size > 1000
