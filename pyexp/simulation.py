@@ -637,7 +637,9 @@ def _run_locked(job: _Run, progress: bool, max_wall_seconds) -> RunResult:
     try:
         job.resume_or_start(progress)
         job.write_due_snapshots()
-        return job.finish(_advance(job, progress, max_wall_seconds))
+        stop = _advance(job, progress, max_wall_seconds)
+        with _Signals():                # a second SIGTERM must not cut the final checkpoint
+            return job.finish(stop)
     except (RunFailed, sph.KernelError) as exc:
         return job.failed(exc)
     except OSError as exc:              # a write failed: disk full, a file-size limit
