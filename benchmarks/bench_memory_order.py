@@ -50,8 +50,10 @@ def main():
         builds = []
         for _ in range(5):
             t0 = time.perf_counter()
-            sph.kernels().build_neighbours(x.T, r_list)
+            _, ierr = sph.kernels().build_neighbours(x.T, r_list)
             builds.append(time.perf_counter() - t0)
+            if ierr != 0:                       # the timing of a failed build means nothing
+                raise sph.KernelError(int(ierr), "build_neighbours", f"{name} order")
         sph.kernels().invalidate_neighbours()
         print(f"  {name:>8}: derivatives {np.median(times):.4f} s, list build {np.median(builds):.3f} s")
 
