@@ -40,7 +40,7 @@ import sqlite_utils
 from .config import ConfigError
 from .rundir import RunBusy, RunDirectory
 
-__all__ = ["Catalogue", "CatalogueDamaged", "Rebuilt", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES",
+__all__ = ["Catalogue", "CatalogueBusy", "CatalogueDamaged", "Rebuilt", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES",
            "BUSY_TIMEOUT_S", "row_of_record"]
 
 #: how long a writer waits for another process's write transaction before SQLite answers
@@ -113,6 +113,11 @@ def _add_missing_columns(conn, name: str, columns: dict) -> None:
 def _clean(row: dict) -> dict:
     # NaN (not measured) is stored as NULL
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+
+
+class CatalogueBusy(ConfigError):
+    """Other processes kept the catalogue locked for longer than the set-up waits: nothing was
+    computed (the message names the file); run the command again once they are done."""
 
 
 @dataclass(frozen=True)
@@ -442,7 +447,9 @@ def _is_damage(exc: BaseException) -> bool:
     code = getattr(exc, "sqlite_errorcode", None)
     if code is not None:
         return code & 0xFF in (sqlite3.SQLITE_CORRUPT, sqlite3.SQLITE_NOTADB)
-    return not isinstance(exc, sqlite3.OperationalError)
+    # no code: only the plain DatabaseError says "damaged"; ProgrammingError, InterfaceError
+    # and the others are a bad statement or a bad use, not a bad file
+    return type(exc) is sqlite3.DatabaseError
 
 
 def _damaged_message(path: Path, detail) -> str:
@@ -487,7 +494,7 @@ def _connect_writer(path: Path) -> sqlite3.Connection:
                 if not _is_locked(exc):
                     raise
                 if attempt == _SETUP_ATTEMPTS:
-                    raise sqlite3.OperationalError(
+                    raise CatalogueBusy(
                         f"the catalogue {path} stayed locked by other processes through "
                         f"{_SETUP_ATTEMPTS} attempts of {BUSY_TIMEOUT_S:g} s each ({exc}); "
                         "is a process hanging on it (fuser, lsof)?") from exc

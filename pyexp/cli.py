@@ -99,9 +99,10 @@ def cmd_demo(args) -> int:
     from . import ic, plots, rundir, simulation
 
     _threads(args)
+    # the output schedule of `pyexp run` (10 snapshots): the demo's run is the same run as
+    # `pyexp run --n 3000 --t-end 2e4`, and either finds the other's result
     conf = cfg.apply_overrides(cfg.RunConfig(), {"impact.n_total": args.n or DEMO_N_TOTAL,
-                                                 "output.t_end": args.t_end or DEMO_T_END,
-                                                 "output.snapshots": 6})
+                                                 "output.t_end": args.t_end or DEMO_T_END})
     try:
         simulation.validate(conf)
         workspace = _workspace(args)
@@ -114,7 +115,9 @@ def cmd_demo(args) -> int:
           f"{imp.v_imp:g} m/s (v_imp/v_esc = {imp.v_imp / derived['v_esc_m_s']:.2f}), theta_imp = "
           f"{imp.theta_imp:g} deg, {imp.n_total} particles, to t = {conf.output.t_end:g} s "
           f"({conf.output.t_end / derived['t_acc_s']:.0f} t_acc)")
-    result = simulation.run(conf, workspace, progress=not args.quiet)
+    result = _run(conf, workspace, progress=not args.quiet)
+    if isinstance(result, int):
+        return result
     _print_result(result, workspace)
     if result.status != "done":
         return 1 if result.status == "failed" else 3
@@ -247,16 +250,28 @@ def cmd_run(args) -> int:
         rundir.check_workspace(workspace)
     except cfg.ConfigError as exc:
         return _fail_input(str(exc))
+    result = _run(conf, workspace, threads=args.threads, progress=not args.quiet,
+                  allow_code_change=args.allow_code_change)
+    if isinstance(result, int):
+        return result
+    _print_result(result, workspace)
+    return {"done": 0, "failed": 1, "interrupted": 3}.get(result.status, 1)
+
+
+def _run(conf, workspace, **options):
+    """``simulation.run``, or the exit status of a refusal: 2 for what is refused before any
+    compute (CodeChanged, ScheduleChanged, a damaged or locked catalogue), 1 for a run that
+    another process is computing."""
+    from . import config as cfg
+    from . import simulation
+
     try:
-        result = simulation.run(conf, workspace, threads=args.threads, progress=not args.quiet,
-                                allow_code_change=args.allow_code_change)
-    except cfg.ConfigError as exc:                  # CodeChanged: refused before any compute
+        return simulation.run(conf, workspace, **options)
+    except cfg.ConfigError as exc:
         return _fail_input(str(exc))
     except simulation.RunBusy as exc:
         print(f"pyexp: {exc}", file=sys.stderr)
         return 1
-    _print_result(result, workspace)
-    return {"done": 0, "failed": 1, "interrupted": 3}.get(result.status, 1)
 
 
 def _print_result(result, workspace):

@@ -88,7 +88,8 @@ class ImpactConfig:
         _number("impact", "n_total", self.n_total, MIN_PARTICLES, integer=True)
         _number("impact", "radius", self.radius, 0.0, strict_min=True)
         _number("impact", "friction_angle", self.friction_angle, 0.0, maximum=90.0, strict_max=True)
-        _number("impact", "seed", self.seed, 0, integer=True)
+        # the catalogue stores the seed as SQLite's 64-bit INTEGER
+        _number("impact", "seed", self.seed, 0, integer=True, maximum=2**63 - 1)
         if self.material not in MATERIALS:
             raise ConfigError(f"impact.material = {self.material!r} is not a known material "
                               f"(known: {', '.join(sorted(MATERIALS))})")
@@ -257,9 +258,10 @@ def _typed(section, f, value):
         if not isinstance(value, str):
             raise ConfigError(f"{where} must be a string")
         return value
-    if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where} must be a list")
+    if isinstance(default, tuple):       # every list of the configuration is of numbers
+        if not isinstance(value, (list, tuple)) or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+            raise ConfigError(f"{where} must be a list of numbers")
         return tuple(value)
     return tuple(value) if isinstance(value, list) else value
 

@@ -122,7 +122,12 @@ class RunDirectory:
         atomic_write_text(self.path / "config.json", json.dumps(resolved, indent=1))
 
     def read_config(self) -> dict:
-        return json.loads((self.path / "config.json").read_text())
+        path = self.path / "config.json"
+        try:
+            return json.loads(path.read_text())
+        except ValueError as exc:
+            raise ValueError(f"{path} cannot be read ({exc}); it is rewritten when the run's "
+                             "configuration is run again") from exc
 
     def damage(self) -> list:
         """What cannot be read of run.json, outcomes.json and checkpoint.hdf5 (a killed disk, a
@@ -164,9 +169,20 @@ class RunDirectory:
         """Drops log rows written after the checkpoint being resumed from (a killed run's tail)."""
         if not self.conserved_path.exists():
             return
-        lines = self.conserved_path.read_text().splitlines(keepends=True)
-        keep = [ln for ln in lines if ln.startswith(("#", "t,")) or float(ln.split(",")[0]) <= t_max]
+        lines = self.conserved_path.read_text(errors="replace").splitlines(keepends=True)
+        keep = [ln for ln in lines if ln.startswith(("#", "t,")) or _time_of_row(ln) <= t_max]
         atomic_write_text(self.conserved_path, "".join(keep))
+
+
+def _time_of_row(line: str) -> float:
+    """The time of a conserved.csv row; +inf for a row that cannot be read (the torn last line
+    of a killed write, a damaged file), so that it is dropped with the rows past a checkpoint."""
+    cells = line.split(",")
+    try:
+        values = [float(c) for c in cells]          # every cell a number, or the row is torn
+    except ValueError:
+        return float("inf")
+    return values[0] if len(values) == len(CONSERVED_COLUMNS) else float("inf")
 
 
 def _damage_of_json(path: Path) -> str | None:

@@ -102,9 +102,15 @@ def output_schedule(config: RunConfig) -> dict:
 def schedule_problem(run_dir: Path, config: RunConfig) -> str | None:
     """Why the run in ``run_dir`` cannot be continued or reused with ``config``'s output
     schedule (it recorded another one), or None."""
+    rd = RunDirectory(run_dir)
     try:
-        recorded = RunDirectory(run_dir).read_record().get("output_schedule")
-    except (OSError, ValueError):
+        recorded = rd.read_record().get("output_schedule")
+        if recorded is None and rd.record_path.exists():
+            # a run made before the schedule was recorded: its config.json has its [output]
+            from .config import from_dict  # noqa: PLC0415
+
+            recorded = output_schedule(from_dict({"output": rd.read_config()["output"]}))
+    except (OSError, ValueError, KeyError, TypeError):
         return None
     wanted = output_schedule(config)
     if recorded is None or recorded == wanted:
@@ -418,6 +424,16 @@ def supersede(run_dir: Path) -> Path:
     return target
 
 
+def _catalogue_write(cat, run, write, *args) -> None:
+    """A write to the catalogue that does not stop a run when it fails (disk full, locked for
+    too long): the catalogue is an index of the run directories, and the failure is said."""
+    try:
+        write(*args)
+    except (sqlite3.Error, ConfigError) as exc:
+        print(f"pyexp: run {run}: the catalogue {cat.path} was not updated ({exc}); `pyexp "
+              "catalog rebuild` makes it again from the run directories", file=sys.stderr)
+
+
 @dataclass
 class _Stop:
     """Why the loop ended before t_end: ``interrupted`` (checkpointed, to be resumed) or an
@@ -453,13 +469,12 @@ class _Run:
         self.record.update(status=status, **extra)
         self.rd.write_record(self.record)
         if self.cat is not None:
-            try:
-                self.cat.upsert_run(row_of_record(self.record))
-            except sqlite3.Error as exc:
-                # the catalogue is an index of the run directories: the run goes on
-                print(f"pyexp: run {self.rd.run_id}: the catalogue {self.cat.path} was not "
-                      f"updated ({exc}); `pyexp catalog rebuild` makes it again from the run "
-                      "directories", file=sys.stderr)
+            _catalogue_write(self.cat, self.rd.run_id, self.cat.upsert_run, row_of_record(self.record))
+
+    def _catalogue_outcomes(self):
+        if self.cat is not None:
+            _catalogue_write(self.cat, self.rd.run_id, self.cat.set_outcomes, self.rd.run_id,
+                             self.outcomes)
 
     def save_progress(self, status="running", **extra):
         state = self.state
@@ -600,8 +615,7 @@ class _Run:
         self.measure_due_outcomes()
         if stop is not None:
             snapshots.save_snapshot(self.rd.snapshot_path(len(self.schedule.snapshots) - 1), state)
-        if self.cat is not None:
-            self.cat.set_outcomes(rid, self.outcomes)
+        self._catalogue_outcomes()
         self.save("done", steps=state.steps, t=state.t, wall_seconds=wall, finished_at=_now(),
                   stop_reason=stop.reason if stop else f"reached t_end = {self.config.output.t_end:g} s")
         return RunResult(rid, "done", self.rd.path, self.outcomes, state.steps, state.t, wall)
@@ -611,10 +625,11 @@ class _Run:
         last complete checkpoint (files are replaced only once written whole)."""
         state = self.state
         where = f" at t = {state.t:.6g} s, step {state.steps}" if state is not None else ""
-        kept = ("its last checkpoint is kept" if self.rd.checkpoint_path.exists()
-                else "it has no checkpoint yet")
-        message = (f"{exc}; the run stopped{where}; {kept}: free space (or raise the file-size "
-                   "limit) and run the same command again to resume")
+        again = ("its last checkpoint is kept: free space (or raise the file-size limit) and "
+                 "run the same command again to resume" if self.rd.checkpoint_path.exists()
+                 else "it has no checkpoint yet: free space (or raise the file-size limit) and "
+                 "run the same command again to start it again")
+        message = f"{exc}; the run stopped{where}; {again}"
         try:
             self.save_progress("interrupted", error=message)
         except OSError:
@@ -696,7 +711,12 @@ def analyse(run, workspace=None, catalogue: bool = True) -> list:
     measured = rd.read_outcomes()
     merged = list(measured)
     for path in rd.snapshots():
-        data = snapshots.read_snapshot_arrays(path)
+        try:
+            data = snapshots.read_snapshot_arrays(path)
+        except (OSError, KeyError, ValueError) as exc:
+            print(f"pyexp analyse: snapshot {path} cannot be read ({exc}): left out",
+                  file=sys.stderr)
+            continue
         if any(at(o["t"], data["Time"]) for o in measured):
             continue
         merged.append(_outcome_row(data["Coordinates"], data["Masses"],
@@ -709,7 +729,7 @@ def analyse(run, workspace=None, catalogue: bool = True) -> list:
     if catalogue:
         cat = Catalogue(rd.path.parent / "catalog.sqlite")
         try:
-            cat.set_outcomes(rd.run_id, merged)
+            _catalogue_write(cat, rd.run_id, cat.set_outcomes, rd.run_id, merged)
         finally:
             cat.close()
     return merged

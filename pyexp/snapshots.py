@@ -542,7 +542,11 @@ def save_snapshot(path, state: ParticleState) -> Path:
     leaves half a snapshot under the final name."""
     path = Path(path)
     tmp = temporary_name(path)
-    write_snapshot(tmp, state)
+    try:
+        write_snapshot(tmp, state)
+    except OSError:
+        tmp.unlink(missing_ok=True)       # a half-written file would hold the space it took
+        raise
     os.replace(tmp, path)
     write_xdmf(path, state.n, state.t)
     return path
@@ -552,7 +556,11 @@ def save_checkpoint(path, state: ParticleState) -> Path:
     """Writes the checkpoint of ``state`` to ``path`` atomically."""
     path = Path(path)
     tmp = temporary_name(path)
-    write_checkpoint(tmp, state)
+    try:
+        write_checkpoint(tmp, state)
+    except OSError:
+        tmp.unlink(missing_ok=True)       # a half-written file would hold the space it took
+        raise
     os.replace(tmp, path)
     return path
 

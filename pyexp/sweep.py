@@ -144,6 +144,23 @@ def _done_payload(run_dir: Path):
     return {"record": done[0], "outcomes": done[1], "status": "done"}
 
 
+def _check_memory(configs, workers) -> None:
+    """Refuses (ConfigError) a sweep whose concurrent runs need more memory together than the
+    machine has available: each run alone is checked by ``simulation.validate``."""
+    from . import simulation  # noqa: PLC0415
+
+    if not configs:
+        return
+    at_once = min(int(workers), len(configs))
+    largest = max(c.impact.n_total for c in configs)
+    need = at_once * (simulation.MEMORY_BASE_BYTES + simulation.MEMORY_PER_PARTICLE_BYTES * largest)
+    have = simulation.available_memory_bytes()
+    if have is not None and need > have:
+        raise cfg.ConfigError(f"workers = {workers}: {at_once} runs of up to {largest} particles at "
+                              f"once need about {need / 2**30:.1f} GiB, more than the "
+                              f"{have / 2**30:.1f} GiB this machine has available; use fewer workers")
+
+
 def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
           threads_per_run: int = 1, scheduler: str | None = None, retries: int = 2,
           progress: bool = True, recompute_stale: bool = False,
@@ -166,6 +183,7 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     configs = list(configs)
     for conf in configs:
         simulation.validate(conf)
+    _check_memory(configs, workers)
     busy_until = time.time() + BUSY_WAIT_S
     ws = workspace_path(workspace)
     check_workspace(ws)

@@ -42,7 +42,9 @@ def _count(ws):
 def test_catalog_query_refuses_every_statement_that_writes(ws, sql, capsys):
     before = _count(ws)
     assert cli.main(["catalog", "query", sql, "--workspace", str(ws)]) == 2
-    assert "pyexp: error:" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "pyexp: error:" in err and "damaged" not in err
+    assert "one SELECT" in err or "readonly" in err or "read-only" in err or "one statement" in err
     assert _count(ws) == before == 16
     with sqlite3.connect(ws / "catalog.sqlite") as conn:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
@@ -192,3 +194,10 @@ def test_every_reader_works_on_a_catalogue_on_a_read_only_file_system(ws, tmp_pa
     assert done.returncode == 0, done.stderr[-2000:]
     assert "run15" in done.stdout and "16 runs written" in done.stdout
     assert (out / "map.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("sql", ["SELECT ?", "SELECT 1; SELECT 2"])
+def test_a_bad_query_is_called_a_bad_query_not_a_damaged_catalogue(ws, sql, capsys):
+    assert cli.main(["catalog", "query", sql, "--workspace", str(ws)]) == 2
+    err = capsys.readouterr().err
+    assert "bad query" in err and "damaged" not in err and "rebuild" not in err

@@ -701,6 +701,71 @@ def test_a_file_size_limit_ends_the_run_cleanly_and_it_resumes(cache_env, tmp_pa
     assert "Traceback" not in done.stderr
     record = json.loads((ws / reference.run_id / "run.json").read_text())
     assert record["status"] == "interrupted" and "writing " in record["error"]
+    assert not list((ws / reference.run_id).rglob("*.tmp.hdf5"))   # no half file holds space
     again = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-2000:]
     _same_final_state(ws / reference.run_id, reference)
+
+
+def test_demo_after_a_run_of_its_configuration_reuses_it_or_refuses_cleanly(cache_env, tmp_path, capsys):
+    ws = str(tmp_path / "ws")
+    small = ["--n", "300", "--t-end", "300", "--quiet", "--workspace", ws]
+    # `pyexp run` with another output schedule: the demo is refused with exit 2, no traceback
+    assert cli.main(["run", *small, "--snapshots", "3"]) == 0
+    assert cli.main(["demo", *small]) == 2
+    assert "output schedule" in capsys.readouterr().err
+    # the run's own default schedule is the demo's: the demo finds the result
+    ws2 = str(tmp_path / "ws2")
+    assert cli.main(["run", "--n", "300", "--t-end", "300", "--quiet", "--workspace", ws2]) == 0
+    assert cli.main(["demo", "--n", "300", "--t-end", "300", "--quiet", "--workspace", ws2]) == 0
+    assert "already done, not recomputed" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("impact.seed=99999999999999999999", "impact.seed = 99999999999999999999 must be <="),
+    ("output.outcome_times=[true]", "output.outcome_times = [True] must be a list of numbers"),
+])
+def test_more_bad_values_are_refused_before_anything(tmp_path, setting, message, capsys):
+    ws = tmp_path / "ws"
+    assert cli.main(["run", "--quiet", "--workspace", str(ws), "--set", setting]) == 2
+    assert message in capsys.readouterr().err and not ws.exists()
+
+
+def test_a_run_made_before_schedules_were_recorded_keeps_its_own(cache_env, tmp_path):
+    conf = tiny(**{"output.t_end": 305.0})
+    first = simulation.run(conf, tmp_path, progress=False, max_wall_seconds=0.0)
+    record = json.loads((first.run_dir / "run.json").read_text())
+    del record["output_schedule"]                       # as an older pyexp wrote it
+    (first.run_dir / "run.json").write_text(json.dumps(record))
+    with pytest.raises(simulation.ScheduleChanged):
+        simulation.run(tiny(**{"output.t_end": 305.0, "output.snapshots": 7}), tmp_path,
+                       progress=False)
+    assert simulation.run(conf, tmp_path, progress=False).status == "done"
+
+
+def test_a_torn_conserved_log_and_a_torn_snapshot_do_not_stop_anything(cache_env, tmp_path, finished, capsys):
+    _, reference = finished
+    first = simulation.run(tiny(), tmp_path, progress=False, max_wall_seconds=0.0)
+    with (first.run_dir / "conserved.csv").open("a") as f:
+        f.write("3.14159,12,0.1,nan-and-then-the-disk-was-full\n\x00\x00garbage\n")
+    assert simulation.run(tiny(), tmp_path, progress=False).status == "done"
+    _same_final_state(first.run_dir, reference)
+    rows = (first.run_dir / "conserved.csv").read_text().splitlines()[2:]
+    assert all(len(r.split(",")) == 15 for r in rows)
+    snap = sorted((first.run_dir / "snapshots").glob("snap_*.hdf5"))[1]
+    snap.write_bytes(snap.read_bytes()[:1000])
+    merged = simulation.analyse(first.run_id, tmp_path)
+    assert f"snapshot {snap} cannot be read" in capsys.readouterr().err
+    assert [o["t"] for o in merged] == pytest.approx([0.0, 150.0, 300.0])   # 150: the run's own
+
+
+def test_a_sweep_whose_runs_together_exceed_the_memory_is_refused(tmp_path, monkeypatch):
+    from pyexp import sweep
+
+    monkeypatch.setattr(simulation, "available_memory_bytes", lambda: 10 * 2**30)
+    big = cfg.from_dict({"impact": {"n_total": 2_000_000}})
+    simulation.validate(big)                              # one of them fits: 6 GiB
+    with pytest.raises(cfg.ConfigError, match="2 runs of up to 2000000 particles at once"):
+        sweep.sweep([big, cfg.from_dict({"impact": {"n_total": 2_000_000, "seed": 1}})],
+                    tmp_path / "ws", workers=2, progress=False)
+    assert not (tmp_path / "ws").exists()
