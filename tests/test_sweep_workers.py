@@ -80,7 +80,7 @@ def test_killing_the_sweep_client_stops_its_workers_and_a_rerun_completes_the_ru
     worker_pids = []
     try:
         # both runs in their time loop (a few log rows each), then kill -9 the client alone
-        deadline = time.time() + 60
+        deadline = time.time() + 180      # the relaxation of a cold cache comes first
         while time.time() < deadline and client.poll() is None:
             records = _records(env)
             running = [r for r in records.values() if r.get("status") == "running"
@@ -148,16 +148,28 @@ def _locked(ws):
 def test_a_run_locked_at_the_start_is_waited_for_and_then_computed(env):
     ws = env
     ws.mkdir()
+    from datetime import datetime, timezone
+
     handle = _locked(ws)
-    release = threading.Timer(3.0, handle.close)        # the dying worker is done after 3 s
-    release.start()
+    released = []
+
+    def release():                                      # the dying worker is done after 6 s
+        released.append(datetime.now(timezone.utc).replace(microsecond=0))
+        handle.close()
+
+    timer = threading.Timer(6.0, release)
+    timer.start()
     try:
         report = sweep.sweep([SHORT], ws, engine="local", workers=1, progress=False)
     finally:
-        release.cancel()
+        timer.cancel()
         handle.close()
     assert report.failed == [] and report.computed == 1, report.failed
-    assert report.records[0]["status"] == "done"
+    record = report.records[0]
+    assert record["status"] == "done"
+    # the run started after the lock was released: the sweep waited for it (6 s is well past
+    # a worker's start-up, so the wait, not a late start, is what the test sees)
+    assert released and datetime.fromisoformat(record["created_at"]) >= released[0]
 
 
 def test_a_run_locked_for_longer_than_the_wait_is_reported_busy(env, monkeypatch):
