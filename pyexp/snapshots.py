@@ -536,33 +536,31 @@ def write_checkpoint(path, state: ParticleState) -> None:
     _write(path, state, checkpoint=True)
 
 
-def save_snapshot(path, state: ParticleState) -> Path:
-    """Writes the snapshot of ``state`` to ``path`` and its XDMF side file next to it, each
-    atomically (under a temporary name, then renamed): a run killed while writing never
-    leaves half a snapshot under the final name."""
+def _save(path, state: ParticleState, checkpoint: bool) -> Path:
+    """Writes under a temporary name, then renames: a run killed while writing never leaves
+    half a file under the final name, and a failed write (disk full) leaves none at all."""
     path = Path(path)
     tmp = temporary_name(path)
     try:
-        write_snapshot(tmp, state)
+        _write(tmp, state, checkpoint)
     except OSError:
         tmp.unlink(missing_ok=True)       # a half-written file would hold the space it took
         raise
     os.replace(tmp, path)
+    return path
+
+
+def save_snapshot(path, state: ParticleState) -> Path:
+    """Writes the snapshot of ``state`` to ``path`` and its XDMF side file next to it, each
+    atomically."""
+    path = _save(path, state, checkpoint=False)
     write_xdmf(path, state.n, state.t)
     return path
 
 
 def save_checkpoint(path, state: ParticleState) -> Path:
     """Writes the checkpoint of ``state`` to ``path`` atomically."""
-    path = Path(path)
-    tmp = temporary_name(path)
-    try:
-        write_checkpoint(tmp, state)
-    except OSError:
-        tmp.unlink(missing_ok=True)       # a half-written file would hold the space it took
-        raise
-    os.replace(tmp, path)
-    return path
+    return _save(path, state, checkpoint=True)
 
 
 def _scalar(value):
