@@ -104,7 +104,7 @@ class OutputConfig:
     snapshots: int = 10                   # evenly spaced snapshots up to t_end (t = 0 included)
     outcome_times: tuple = ()             # s; the outcome is also measured at t_end
     # wall-clock s between checkpoints: what a kill -9 can lose at most. A checkpoint of 1e5
-    # particles (38 MB) takes 0.17 s here, so every 120 s costs 0.15 % of a run (was 600 s)
+    # particles (38 MB) takes 0.06-0.08 s here, so every 120 s costs < 0.1 % of a run (was 600 s)
     checkpoint_interval: float = 120.0
     chunk_steps: int = 200                # steps per call into Fortran (progress, checks)
 

@@ -482,15 +482,13 @@ def _write_cells(f, x_box: np.ndarray, box) -> None:
 
 
 def _write(path, state: ParticleState, checkpoint: bool) -> None:
-    """The file is built in memory and then written with Python's own I/O: when the disk is
-    full or a file-size limit is hit, that raises a clean OSError naming the file, where HDF5
-    writing to disk itself crashed the process (a segmentation fault on the failed write)."""
-    image = io.BytesIO()
-    _write_hdf5(image, state, checkpoint)
+    """HDF5 writes through a Python file object (h5py's file-like driver), so that a full disk
+    or a file-size limit raises a clean OSError naming the file, where HDF5 writing to disk
+    itself crashed the process (a segmentation fault on the failed write). No copy in memory."""
     path = Path(path)
     try:
         with path.open("wb") as handle:
-            handle.write(image.getbuffer())
+            _write_hdf5(handle, state, checkpoint)
     except OSError as exc:
         raise OSError(exc.errno, f"writing {path} failed: {exc.strerror}") from exc
 

@@ -687,7 +687,7 @@ def test_a_file_size_limit_ends_the_run_cleanly_and_it_resumes(cache_env, tmp_pa
 
     _, reference = finished
     ws = tmp_path / "ws"
-    limit = 120_000          # bytes: the first snapshots fit, the first checkpoint does not
+    limit = 120_000          # bytes: less than a snapshot of 300 particles (~145 kB)
 
     def limited():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
