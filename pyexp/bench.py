@@ -38,7 +38,7 @@ from .config import OutputConfig
 from .simulation import _conserved_row, _first_non_finite
 
 __all__ = ["benchmark", "main_table", "pooled", "host_steal_seconds", "paired_efficiency",
-           "parallel_efficiency_on_cpus_given"]
+           "parallel_efficiency_on_cpus_given", "ab_compare"]
 
 PHYSICS = ["sph", "strength", "fracture", "friction", "self-gravity"]
 
@@ -230,6 +230,66 @@ def benchmark_in_subprocess(n: int, threads: int, repeats: int = 3) -> dict:
     if out.returncode != 0:
         raise RuntimeError(f"benchmark n = {n}, threads = {threads} failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+#: what the other build's child prints: its rate, and which code it is (a build from before
+#: pyexp.provenance names its version and folder only)
+_AB_CHILD = (
+    "import json, sys; from pyexp import bench, memory\n"
+    "try:\n    from pyexp.provenance import code_info, revision_label\n"
+    "    code = revision_label(code_info())\n"
+    "except ImportError:\n    import pyexp; code = f'pyexp {{pyexp.__version__}} at {{pyexp.__path__[0]}}'\n"
+    "memory.return_freed_memory_to_os()\n"
+    "r = bench.benchmark({n}, {threads}, repeats={repeats}, target_seconds={target})\n"
+    "print(json.dumps({{'code': code, 'rate': r['particle_steps_per_second'],\n"
+    "                  'sim_rate': r['simulated_seconds_per_wall_second'], 'dt': r['dt']}}))\n")
+
+
+def _one_build(python: str, n: int, threads: int, repeats: int, target_seconds: float) -> dict:
+    code = _AB_CHILD.format(n=int(n), threads=int(threads), repeats=int(repeats),
+                            target=float(target_seconds))
+    out = subprocess.run([python, "-P", "-c", code], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"the benchmark of {python} (n = {n}, threads = {threads}) failed:\n"
+                           f"{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def ab_compare(other_python: str, n: int = REFERENCE_PARTICLES, threads: int = 2, pairs: int = 6,
+               repeats: int = 1, target_seconds: float = 4.0, echo=print) -> dict:
+    """This build (A) against another installed build (B: the Python of its environment, e.g.
+    a venv made by ``benchmarks/install_build.sh COMMIT``), on the same benchmark point, in
+    ``pairs`` pairs of fresh processes alternating A B, B A, A B, ... (so that a drift of the
+    host's speed, 1.3x within a minute here, falls on both alike). Each pair gives the ratio
+    of A's to B's particle-steps per second and of their simulated seconds per wall-clock
+    second (time to solution counts the step size too); reported: the median ratio and its
+    spread (min-max over the pairs), with every rate."""
+    if pairs < 1:
+        raise ValueError(f"pairs = {pairs} must be >= 1")
+    builds = {"A": sys.executable, "B": str(other_python)}
+    rows = []
+    for k in range(pairs):
+        order = ("A", "B") if k % 2 == 0 else ("B", "A")
+        got = {who: _one_build(builds[who], n, threads, repeats, target_seconds) for who in order}
+        row = {"order": "".join(order), "rate_a": got["A"]["rate"], "rate_b": got["B"]["rate"],
+               "sim_rate_a": got["A"]["sim_rate"], "sim_rate_b": got["B"]["sim_rate"],
+               "dt_a": got["A"]["dt"], "dt_b": got["B"]["dt"],
+               "code_a": got["A"]["code"], "code_b": got["B"]["code"]}
+        row["ratio"] = row["rate_a"] / row["rate_b"]
+        row["sim_ratio"] = row["sim_rate_a"] / row["sim_rate_b"]
+        rows.append(row)
+        if echo:
+            echo(f"  pair {k + 1} ({row['order']}): A {row['rate_a']:.3g}, B {row['rate_b']:.3g} "
+                 f"particle-steps/s: A/B = {row['ratio']:.3f} (simulated s per wall s: "
+                 f"{row['sim_ratio']:.3f})")
+    ratios = sorted(r["ratio"] for r in rows)
+    sim_ratios = sorted(r["sim_ratio"] for r in rows)
+    return {"n": n, "threads": threads, "pairs": pairs, "repeats": repeats,
+            "python_a": builds["A"], "python_b": builds["B"],
+            "code_a": rows[0]["code_a"], "code_b": rows[0]["code_b"],
+            "ratio_median": float(np.median(ratios)), "ratio_min": ratios[0],
+            "ratio_max": ratios[-1], "sim_ratio_median": float(np.median(sim_ratios)),
+            "sim_ratio_min": sim_ratios[0], "sim_ratio_max": sim_ratios[-1], "rows": rows}
 
 
 def pooled(rounds_of_a_point: list[dict]) -> dict:

@@ -173,6 +173,8 @@ def cmd_bench(args) -> int:
             if v < 1:
                 print(f"pyexp bench: --{name} {v} must be >= 1", file=sys.stderr)
                 return 2
+    if args.ab:
+        return _bench_ab(args, bench)
     if args.efficiency:
         ns = args.n or [100_000]
         small = [n for n in ns if n < 100]
@@ -206,6 +208,29 @@ def cmd_bench(args) -> int:
     ns = args.n or [20_000, 100_000]
     threads = args.threads or [1, 2]
     bench.main_table(ns, threads, as_json=args.json, repeats=args.repeats, rounds=args.rounds)
+    return 0
+
+
+def _bench_ab(args, bench) -> int:
+    import shutil
+
+    other = shutil.which(args.ab) or args.ab
+    if not Path(other).is_file():
+        return _fail_input(f"--ab {args.ab}: no such Python (give the interpreter of the other "
+                           "build's environment, e.g. /tmp/b44f1a5/venv/bin/python)")
+    n, threads = (args.n or [100_000])[0], (args.threads or [2])[0]
+    if not args.json:
+        print(f"N = {n}, {threads} threads: this build (A, {sys.executable}) against {other} (B), "
+              f"{args.pairs} pairs of processes, alternating")
+    r = bench.ab_compare(other, n=n, threads=threads, pairs=args.pairs,
+                         echo=None if args.json else print)
+    if args.json:
+        print(json.dumps(r))
+    else:
+        print(f"A = {r['code_a']}, B = {r['code_b']}: A/B particle-steps per second "
+              f"{r['ratio_median']:.3f} (median; pairs {r['ratio_min']:.3f}-{r['ratio_max']:.3f}), "
+              f"simulated s per wall s {r['sim_ratio_median']:.3f} "
+              f"({r['sim_ratio_min']:.3f}-{r['sim_ratio_max']:.3f})")
     return 0
 
 
@@ -729,7 +754,12 @@ def _add_bench(sub) -> None:
                         "counts in one process (default N = 1e5, 1 and 2 threads; --repeats "
                         "and --rounds do not apply)")
     p.add_argument("--pairs", type=int, default=4,
-                   help="pairs of blocks for --efficiency (default 4)")
+                   help="pairs of blocks for --efficiency, of processes for --ab (default 4)")
+    p.add_argument("--ab", metavar="PYTHON",
+                   help="instead: this build against another installed one (the Python of its "
+                        "environment, e.g. from benchmarks/install_build.sh COMMIT), alternated "
+                        "in --pairs pairs of processes at one --n and --threads (default 1e5, 2): "
+                        "the ratio of their rates with its spread")
     p.set_defaults(func=cmd_bench)
 
 

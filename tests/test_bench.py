@@ -3,7 +3,7 @@ import sys
 
 import pytest
 
-from pyexp import bench
+from pyexp import bench, cli
 
 
 @pytest.fixture(scope="module")
@@ -235,3 +235,22 @@ def test_the_benchmarks_child_python_is_not_shadowed_by_a_source_folder(tmp_path
     probe = subprocess.run(bench._child_python("-c", "import sys; print(repr(sys.path[0]))"),
                            capture_output=True, text=True, timeout=60)
     assert probe.stdout.strip() not in ("''", repr(str(tmp_path)))
+
+
+def test_ab_compare_alternates_the_builds_and_reports_each_pairs_ratio():
+    import sys
+
+    r = bench.ab_compare(sys.executable, n=200, threads=1, pairs=3, target_seconds=0.05, echo=None)
+    assert [row["order"] for row in r["rows"]] == ["AB", "BA", "AB"]
+    for row in r["rows"]:
+        assert row["ratio"] == pytest.approx(row["rate_a"] / row["rate_b"], rel=1e-12)
+        assert row["sim_ratio"] == pytest.approx(row["sim_rate_a"] / row["sim_rate_b"], rel=1e-12)
+        assert row["dt_a"] > 0 and row["dt_b"] > 0
+    ratios = sorted(row["ratio"] for row in r["rows"])
+    assert (r["ratio_min"], r["ratio_median"], r["ratio_max"]) == (ratios[0], ratios[1], ratios[2])
+    assert r["code_a"] == r["code_b"] and r["python_b"] == sys.executable
+
+
+def test_bench_ab_refuses_a_python_that_is_not_there(capsys):
+    assert cli.main(["bench", "--ab", "/nonexistent/venv/bin/python"]) == 2
+    assert "no such Python" in capsys.readouterr().err
