@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import datetime
 import json
 import math
 import os
@@ -38,7 +37,7 @@ from pathlib import Path
 import sqlite_utils
 
 from .config import ConfigError
-from .rundir import RunBusy, RunDirectory
+from .rundir import RunBusy, RunDirectory, set_aside
 
 __all__ = ["Catalogue", "CatalogueBusy", "CatalogueDamaged", "Rebuilt", "RUN_COLUMNS", "OUTCOME_COLUMNS", "STATUSES",
            "BUSY_TIMEOUT_S", "row_of_record"]
@@ -374,13 +373,7 @@ class Catalogue:
 def _set_aside(path: Path) -> Path:
     """Moves the damaged catalogue ``path`` (and its ``-wal``, ``-shm``) to a name of its own,
     ``NAME.damaged-YYYYMMDDTHHMMSS`` (``-2``, ``-3`` ... where that is taken); returns it."""
-    stamp = datetime.datetime.now().strftime("%Y%m%dT%H%M%S")
-    target = path.with_name(f"{path.name}.damaged-{stamp}")
-    k = 1
-    while target.exists():
-        k += 1
-        target = path.with_name(f"{path.name}.damaged-{stamp}-{k}")
-    os.rename(path, target)
+    target = set_aside(path)
     for side in ("-wal", "-shm"):
         # moved with it: a stale -wal beside a new catalogue would be read as part of it
         if (extra := path.with_name(path.name + side)).exists():

@@ -210,12 +210,16 @@ def _damage_of_checkpoint(path: Path) -> str | None:
 
 
 def set_aside(path: Path) -> Path:
-    """Renames a damaged file to ``NAME.damaged-YYYYMMDDTHHMMSS`` beside it (nothing is deleted)."""
+    """Renames a damaged file to ``NAME.damaged-YYYYMMDDTHHMMSS`` (UTC) beside it, ``-2``,
+    ``-3`` ... where that is taken: nothing is deleted or overwritten. Returns the new name."""
     from datetime import datetime, timezone  # noqa: PLC0415
 
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
-    target = path.with_name(f"{path.name}.damaged-{stamp}")
-    os.replace(path, target)
+    target, k = path.with_name(f"{path.name}.damaged-{stamp}"), 1
+    while target.exists():
+        k += 1
+        target = path.with_name(f"{path.name}.damaged-{stamp}-{k}")
+    os.rename(path, target)
     return target
 
 

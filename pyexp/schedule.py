@@ -16,6 +16,7 @@ differ by round-off are the same time, and no sliver of a chunk is run between t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 __all__ = ["TIME_TOLERANCE", "reached", "at", "check_times", "Schedule"]
 
@@ -58,7 +59,7 @@ class Schedule:
     late_phase_checks: tuple = ()
     contact: float | None = None
 
-    @property
+    @cached_property                 # asked for after every chunk: sorted once
     def events(self) -> tuple:
         times = set(self.snapshots) | set(self.outcomes) | set(self.early_stop_checks) \
             | set(self.late_phase_checks) | {self.t_end}

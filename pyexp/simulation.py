@@ -519,6 +519,7 @@ class _Run:
                 self.record["allow_code_change"] = True
             self.state = snapshots.read_checkpoint(rd.checkpoint_path)
             self.outcomes = [o for o in rd.read_outcomes() if o["t"] <= self.state.t]
+            rd.write_outcomes(self.outcomes)       # without a killed run's later ones
             rd.truncate_conserved(self.state.t)
         else:
             imp = config.impact
@@ -528,6 +529,7 @@ class _Run:
                                    settling=config.settling)
             self.state.info["config"] = self.resolved
             self.outcomes = []
+            rd.write_outcomes(self.outcomes)
             rd.start_conserved()
         self.record["n_particles"] = self.state.n
         self.record["m_target"] = float(self.state.m[self.state.body == 0].sum())   # kg
@@ -581,13 +583,16 @@ class _Run:
                 snapshots.save_snapshot(self.rd.snapshot_path(k), self.state)
 
     def measure_due_outcomes(self):
+        """Measures the outcomes due and not measured yet; outcomes.json is rewritten only when
+        one was added (not after every chunk)."""
         measured = {o["t"] for o in self.outcomes}
-        for k in self.schedule.due(self.schedule.outcomes, self.state.t):
-            if self.schedule.outcomes[k] not in measured:
-                self.outcomes.append(_outcome_row(self.state.x, self.state.m, self.state.h,
-                                                  self.m_target, self.schedule.outcomes[k],
-                                                  self.t_contact))
-        self.rd.write_outcomes(self.outcomes)
+        times = self.schedule.outcomes
+        due = [times[k] for k in self.schedule.due(times, self.state.t) if times[k] not in measured]
+        for t in due:
+            self.outcomes.append(_outcome_row(self.state.x, self.state.m, self.state.h,
+                                              self.m_target, t, self.t_contact))
+        if due:
+            self.rd.write_outcomes(self.outcomes)
 
     def switch_late_phase(self, late: LatePhase):
         info = late.check(self.state)
