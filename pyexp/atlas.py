@@ -43,7 +43,7 @@ from .remnants import classify
 
 __all__ = ["STUDY_V_IMPS", "STUDY_THETAS", "LADDER", "MASS_MARGIN", "AXIS_MARGIN", "PointStatus",
            "near_thresholds", "judge", "point_configs", "status", "run", "status_rows", "write_rows",
-           "refinement_seconds"]
+           "markdown_table", "refinement_seconds"]
 
 #: the study's grid (Sect. 3.2): v_imp 50..400 m/s by 25 and theta_imp 5..45 deg by 5
 STUDY_V_IMPS = tuple(float(v) for v in range(50, 401, 25))
@@ -285,12 +285,42 @@ def status_rows(points, ladder=LADDER, v_esc: float | None = None) -> list:
     return rows
 
 
-def write_rows(path, rows) -> Path:
-    """``status_rows`` as CSV or JSON, by the file's suffix (ValueError for another)."""
+def _cell(row, n) -> str:
+    cls = row.get(f"class_{n}")
+    if not cls:
+        return "-"
+    values = [row.get(f"{key}_{n}") for key in ("m_lr_ratio", "b_a", "c_a")]
+    text = " / ".join(f"{v:.3f}" if _finite(v) else "-" for v in values)
+    return f"{cls} ({text}{', hit-and-run' if row.get(f'hit_and_run_{n}') else ''})"
+
+
+def markdown_table(rows, ladder=LADDER) -> str:
+    """``status_rows`` as a Markdown table: per point, the class and (M_lr / M_target, b/a,
+    c/a) at each N ("-": not run), converged or not, and the reason."""
+    has_ratio = any("v_imp_over_v_esc" in r for r in rows)
+    head = (["v_imp (m/s)", "theta (deg)"] + (["v_imp/v_esc"] if has_ratio else [])
+            + [f"N = {n}" for n in ladder] + ["converged", "reason"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [f"{r['v_imp']:g}", f"{r['theta_imp']:g}"]
+        if has_ratio:
+            cells.append(f"{r['v_imp_over_v_esc']:.2f}")
+        cells += [_cell(r, n) for n in ladder]
+        cells += ["yes" if r["converged"] else "no", str(r["reason"]).replace("|", "/")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_rows(path, rows, ladder=LADDER) -> Path:
+    """``status_rows`` as CSV, JSON or Markdown (``markdown_table``), by the file's suffix
+    (ValueError for another)."""
     path = Path(path)
-    if path.suffix.lower() not in (".csv", ".json"):
-        raise ValueError(f"{path} must end in .csv or .json")
+    if path.suffix.lower() not in (".csv", ".json", ".md"):
+        raise ValueError(f"{path} must end in .csv, .json or .md")
     path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".md":
+        path.write_text(markdown_table(rows, ladder))
+        return path
     if path.suffix.lower() == ".json":
         path.write_text(json.dumps(rows, indent=1))
         return path

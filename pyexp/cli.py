@@ -702,9 +702,10 @@ def _atlas_grid(args):
                               "numbers, e.g. 2000,4000,8000,16000")
     if args.max_n is not None and args.max_n < ladder[1]:
         raise cfg.ConfigError(f"--max-n {args.max_n} is below the ladder's second rung {ladder[1]}")
-    for out, suffix in ((args.csv, ".csv"), (args.json, ".json")):
+    for flag, out, suffix in (("--csv", args.csv, ".csv"), ("--json", args.json, ".json"),
+                              ("--markdown", args.markdown, ".md")):
         if out and not out.lower().endswith(suffix):
-            raise cfg.ConfigError(f"--{suffix[1:]} {out!r} must end in {suffix}")
+            raise cfg.ConfigError(f"{flag} {out!r} must end in {suffix}")
     if args.budget_hours is not None and not args.budget_hours > 0:
         raise cfg.ConfigError(f"--budget-hours {args.budget_hours} must be > 0")
     return v_imps, thetas, ladder
@@ -753,9 +754,9 @@ def cmd_atlas(args) -> int:
     _print_atlas(points, ladder)
     v_esc = _atlas_v_esc(base)
     rows = atlas.status_rows(points, ladder, v_esc)
-    for out in (args.csv, args.json):
+    for out in (args.csv, args.json, args.markdown):
         if out:
-            atlas.write_rows(out, rows)
+            atlas.write_rows(out, rows, ladder)
             print(f"  written: {out}")
     if args.figures:
         stats, lc = _observed_for_compare()
@@ -809,6 +810,7 @@ def _add_atlas(sub) -> None:
                    help="OpenMP threads of each run (default 1)")
     p.add_argument("--csv", help="write the per-point table here (.csv)")
     p.add_argument("--json", help="write the per-point table here (.json)")
+    p.add_argument("--markdown", help="write the per-point table here (.md)")
     p.add_argument("--figures", help="write the atlas figures into this folder")
     p.add_argument("--allow-code-change", dest="allow_code_change", action="store_true",
                    help="resume runs whose checkpoints another code revision wrote (recorded)")

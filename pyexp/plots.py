@@ -13,7 +13,7 @@ from . import remnants, snapshots
 
 __all__ = ["remnant_figure", "outcome_maps", "comparison_figure", "snapshot_figure", "sequence_figure",
            "resolution_figure", "snapshot_run", "snapshot_title", "read_catalogue_export",
-           "CLASS_MARKERS", "NO_LCDB_NOTE"]
+           "CLASS_MARKERS", "NO_LCDB_NOTE", "hit_and_run_edges"]
 
 
 def remnant_figure(snapshot_path, out_path, m_target: float, title: str = "") -> dict:
@@ -414,19 +414,40 @@ def _grid_axes(ax, points, v_esc):
     top.set_xlabel("v_imp / v_esc")
 
 
+def hit_and_run_edges(points) -> list:
+    """The merging / hit-and-run transition as cell edges of the grid: for every two
+    neighbouring grid points (next in v_imp at the same theta, or next in theta at the same
+    v_imp) whose hit-and-run flags at their finest resolution differ, the segment
+    ((x0, y0), (x1, y1)) halfway between them, one grid spacing long. Only points that have
+    been run count, so a partly computed grid shows the transition only where it is known."""
+    flag = {(p.v_imp, p.theta_imp): bool(p.outcomes[p.finest_n]["hit_and_run"]) for p in points
+            if p.classes and p.outcomes[p.finest_n].get("hit_and_run") is not None}
+    vs = sorted({p.v_imp for p in points})
+    ts = sorted({p.theta_imp for p in points})
+    edges = []
+    for i, v in enumerate(vs):
+        for j, t in enumerate(ts):
+            here = flag.get((v, t))
+            if here is None:
+                continue
+            if i + 1 < len(vs) and flag.get((vs[i + 1], t), here) != here:
+                x = 0.5 * (v + vs[i + 1])
+                dt = 0.5 * ((ts[1] - ts[0]) if len(ts) > 1 else 1.0)
+                edges.append(((x, t - dt), (x, t + dt)))
+            if j + 1 < len(ts) and flag.get((v, ts[j + 1]), here) != here:
+                y = 0.5 * (t + ts[j + 1])
+                dv = 0.5 * ((vs[1] - vs[0]) if len(vs) > 1 else 1.0)
+                edges.append(((v - dv, y), (v + dv, y)))
+    return edges
+
+
 def _hit_and_run_boundary(ax, points):
-    """The merging / hit-and-run transition: the 0.5 contour of the hit-and-run flag at each
-    point's finest resolution."""
-    pts = [p for p in points if p.classes and p.outcomes[p.finest_n].get("hit_and_run") is not None]
-    flags = [float(p.outcomes[p.finest_n]["hit_and_run"]) for p in pts]
-    if len(pts) < 3 or len(set(flags)) < 2:
-        return
-    try:
-        ax.tricontour([p.v_imp for p in pts], [p.theta_imp for p in pts], flags, levels=[0.5],
-                      colors="tab:cyan", linewidths=2.5)
+    """Draws ``hit_and_run_edges`` (nothing where no two neighbours differ)."""
+    edges = hit_and_run_edges(points)
+    for (x0, y0), (x1, y1) in edges:
+        ax.plot([x0, x1], [y0, y1], color="tab:cyan", lw=2.5, solid_capstyle="butt")
+    if edges:
         ax.plot([], [], color="tab:cyan", lw=2.5, label="merging | hit-and-run")
-    except (ValueError, RuntimeError):
-        pass                          # collinear points: no contour
 
 
 def atlas_figures(points, out_dir, v_esc: float, ladder, observed_stats=None, lightcurve_rows=(),

@@ -175,10 +175,21 @@ def test_cli_status_and_bad_input(tmp_path, fake_sweep, capsys):
     assert cli.main(["atlas", "status", "--workspace", ws, "--v-imp", "100", "--theta", "15",
                      "--json", str(tmp_path / "a.json"), "--figures", str(tmp_path / "fig")]) == 0
     assert json.loads((tmp_path / "a.json").read_text())[0]["class_8000"] == "elongated"
+    assert cli.main(["atlas", "status", "--workspace", ws, "--v-imp", "100", "--theta", "15,30",
+                     "--markdown", str(tmp_path / "a.md")]) == 0
+    rows = json.loads((tmp_path / "a.json").read_text())
+    md = (tmp_path / "a.md").read_text().splitlines()
+    assert len(md) == 2 + 2 and md[0].count("|") == len(md[2].split("|")) - 1
+    first = [c.strip() for c in md[2].strip("|").split("|")]
+    assert first[:3] == ["100", "15", f"{rows[0]['v_imp_over_v_esc']:.2f}"]
+    expected = (f"{rows[0]['class_2000']} ({rows[0]['m_lr_ratio_2000']:.3f} / "
+                f"{rows[0]['b_a_2000']:.3f} / {rows[0]['c_a_2000']:.3f})")
+    assert first[3] == expected and first[-2] == "yes" and first[-1] == rows[0]["reason"]
     assert {p.name for p in (tmp_path / "fig").iterdir()} >= {"class_map.png", "convergence.png",
                                                             "maps.png"}
     for bad, message in [(["--ladder", "4000,2000"], "--ladder"), (["--max-n", "1000"], "--max-n"),
-                         (["--csv", "x.txt"], "--csv"), (["--budget-hours", "0"], "--budget-hours"),
+                         (["--csv", "x.txt"], "--csv"), (["--markdown", "x.csv"], "--markdown"),
+                         (["--budget-hours", "0"], "--budget-hours"),
                          (["--v-imp", "fast"], "--v-imp")]:
         fake_sweep.clear()
         assert cli.main(["atlas", "run", "--workspace", ws] + bad) == 2
@@ -226,3 +237,30 @@ def test_the_refinement_budget_counts_the_wall_time_the_runs_recorded(tmp_path, 
     p = atlas.PointStatus(1.0, 1.0, outcomes={2000: {"wall_seconds": 5.0}, 4000: {"wall_seconds": 7.0},
                                               8000: {"wall_seconds": 11.0}, 16000: {}})
     assert atlas.refinement_seconds([p]) == 11.0
+
+
+def test_hit_and_run_edges_lie_between_neighbours_that_differ_and_only_where_both_were_run():
+    vs, ts = (100.0, 125.0, 150.0, 175.0), (10.0, 15.0, 20.0)
+    hit = lambda v, t: v + 5.0 * t > 210.0          # noqa: E731  an oblique transition
+    points = []
+    for v, t in itertools.product(vs, ts):
+        p = atlas.PointStatus(v, t)
+        if (v, t) != (150.0, 20.0):                   # one point not run yet
+            p.classes[2000] = "flat"
+            p.outcomes[2000] = {"hit_and_run": hit(v, t)}
+        points.append(p)
+    edges = {tuple(map(tuple, e)) for e in plots.hit_and_run_edges(points)}
+    # brute force: every pair of grid neighbours, both run, with different flags
+    expected = set()
+    run = {(p.v_imp, p.theta_imp) for p in points if p.classes}
+    for (i, v), (j, t) in itertools.product(enumerate(vs), enumerate(ts)):
+        if (v, t) not in run:
+            continue
+        if i + 1 < len(vs) and (vs[i + 1], t) in run and hit(v, t) != hit(vs[i + 1], t):
+            x = (v + vs[i + 1]) / 2
+            expected.add(((x, t - 2.5), (x, t + 2.5)))
+        if j + 1 < len(ts) and (v, ts[j + 1]) in run and hit(v, t) != hit(v, ts[j + 1]):
+            y = (t + ts[j + 1]) / 2
+            expected.add(((v - 12.5, y), (v + 12.5, y)))
+    assert edges == expected and len(expected) == 5
+    assert not any(abs(x0 - 162.5) < 1e-9 and y0 > 17.0 for (x0, y0), _ in edges)  # next to the gap

@@ -30,6 +30,7 @@ WS="${PYEXP_WORKSPACE:-$root/runs/atlas}"
 STEPS="${STEPS:-earlystop grid full products}"
 BUDGET_HOURS="${BUDGET_HOURS:-48}"
 WORKERS="${WORKERS:-2}"
+FULL_THREADS="${FULL_THREADS:-2}"   # threads of the 1e5-particle run (1 when it shares the machine with a grid worker)
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 pyexp() { "$PY" -m pyexp "$@"; }
 
@@ -63,7 +64,7 @@ for step in $STEPS; do
     full)
       pyexp run --v-imp 200 --theta 15 --n 100000 "${SCHEME[@]}" \
         --set output.snapshot_times=[0,2000,6000,20000,30000,50000] \
-        --workspace "$WS" --threads 2 --quiet "${RESUME[@]}"
+        --workspace "$WS" --threads "$FULL_THREADS" --quiet "${RESUME[@]}"
       # the study's Fig. 2: the particles on the orbital plane at those times (and at 1e5 s),
       # on one scale
       rid=$(pyexp catalog --workspace "$WS" query \
@@ -73,7 +74,7 @@ for step in $STEPS; do
         --out "$here/fig2_200_15_n100000.png" ;;
     products)
       pyexp atlas status "${SCHEME[@]}" --ladder "$LADDER" --workspace "$WS" \
-        --csv "$here/atlas.csv" --figures "$here"
+        --csv "$here/atlas.csv" --markdown "$here/atlas.md" --figures "$here"
       # every resolution of 200 m/s, 15 deg (the ladder's and the 1e5-particle run)
       pyexp plot resolution --workspace "$WS" --out "$here/resolution_200_15.png" \
         --where "v_imp = 200 AND theta_imp = 15 AND t_end = 100000"
@@ -85,7 +86,9 @@ for step in $STEPS; do
       "$PY" "$here/changes.py" --workspace "$WS" --atlas "$here/atlas.csv" \
         --first "$here/first-atlas-2000/atlas.csv" --csv "$here/changes.csv"
       "$PY" "$root/analysis/conservation_report.py" --workspace "$WS" \
-        --csv "$here/conservation.csv" | tee "$here/conservation.txt" ;;
+        --csv "$here/conservation.csv" | tee "$here/conservation.txt"
+      # README.md's generated sections: progress, wall times, classes, changes, every point
+      "$PY" "$here/readme_tables.py" --workspace "$WS" ;;
     *) echo "unknown step $step" >&2; exit 2 ;;
   esac
 done

@@ -1,0 +1,144 @@
+"""Writes the generated sections of analysis/atlas/README.md from the atlas's products.
+
+The README keeps its prose by hand; what the computation decides (the class of every point at
+every resolution, how far the atlas has got, the wall time of each part, the class changes
+since the first atlas) is written between marker lines
+
+    <!-- BEGIN generated:NAME -->
+    ...
+    <!-- END generated:NAME -->
+
+so that the text and the numbers cannot drift apart. Sections: ``summary`` (progress, wall
+times, classes, changes) and ``points`` (the per-point table of ``pyexp atlas status
+--markdown``). Run by step ``products`` of make_atlas.sh:
+
+    .venv/bin/python analysis/atlas/readme_tables.py --workspace runs/atlas
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import re
+import statistics
+import sys
+from collections import Counter
+from pathlib import Path
+
+from pyexp.atlas import LADDER
+from pyexp.catalogue import Catalogue
+
+HERE = Path(__file__).resolve().parent
+#: the 1e5-particle collision of step ``full`` (the study's resolution)
+FULL_N, FULL_V_IMP, FULL_THETA = 100000, 200.0, 15.0
+
+
+def splice(text: str, name: str, body: str) -> str:
+    """``text`` with the lines between the markers of section ``name`` replaced by ``body``
+    (ValueError naming the section when its markers are missing or repeated)."""
+    pattern = re.compile(rf"(<!-- BEGIN generated:{name} -->\n)(.*?)(<!-- END generated:{name} -->)",
+                         re.DOTALL)
+    found = pattern.findall(text)
+    if len(found) != 1:
+        raise ValueError(f"README must hold the markers of section {name!r} exactly once "
+                         f"(found {len(found)})")
+    return pattern.sub(lambda m: m.group(1) + body.rstrip("\n") + "\n" + m.group(3), text)
+
+
+def _num(text):
+    return float(text) if text not in (None, "", "None") else None
+
+
+def _hours(seconds) -> str:
+    return f"{seconds / 3600:.1f} h"
+
+
+def summary(atlas_rows, changes_rows, runs, ladder=LADDER) -> str:
+    """The ``summary`` section: per N the points done and their wall time, the convergence,
+    the classes at the finest N, the changes since the first atlas, and the 1e5-particle run.
+    ``runs`` are catalogue rows (``Catalogue.final_table``)."""
+    by_id = {r["run_id"]: r for r in runs}
+    lines = ["| N (particles) | points done | wall time, all runs | per run (median, range) |",
+             "|---|---|---|---|"]
+    for n in ladder:
+        walls = [by_id[r[f"run_id_{n}"]].get("wall_seconds") for r in atlas_rows
+                 if r.get(f"class_{n}") and r.get(f"run_id_{n}") in by_id]
+        walls = [w for w in walls if w]
+        spread = (f"{statistics.median(walls) / 60:.0f} min ({min(walls) / 60:.0f}-"
+                  f"{max(walls) / 60:.0f})" if walls else "-")
+        lines.append(f"| {n} | {sum(1 for r in atlas_rows if r.get(f'class_{n}'))} of "
+                     f"{len(atlas_rows)} | {_hours(sum(walls))} | {spread} |")
+    full = [r for r in runs if r.get("n_requested") == FULL_N and r.get("v_imp") == FULL_V_IMP
+            and r.get("theta_imp") == FULL_THETA and r.get("status") == "done"]
+    lines.append("")
+    if full:
+        f = full[-1]
+        lines.append(f"The {FULL_N}-particle run ({FULL_V_IMP:g} m/s, {FULL_THETA:g} deg): "
+                     f"**{f['shape_class']}**, M_lr/M_target = {f['m_lr_ratio']:.3f}, "
+                     f"b/a = {f['b_a']:.3f}, c/a = {f['c_a']:.3f} at t = {f['t']:.3g} s; "
+                     f"{f['steps']} steps, {_hours(f['wall_seconds'])} wall on "
+                     f"{f['threads']} thread(s) (run {f['run_id']}).")
+    else:
+        lines.append(f"The {FULL_N}-particle run ({FULL_V_IMP:g} m/s, {FULL_THETA:g} deg): "
+                     "not finished.")
+    converged = sum(1 for r in atlas_rows if r.get("converged") == "True")
+    lines += ["", f"Converged: **{converged} of {len(atlas_rows)}** points."]
+    classes = Counter(r["best_class"] for r in atlas_rows if r.get("best_class"))
+    if classes:
+        lines.append("Class at each point's finest resolution: " + ", ".join(
+            f"{c} {k}" for c, k in classes.most_common()) + ".")
+    changed = [r for r in changes_rows if r.get("changed") == "True"]
+    compared = sum(1 for r in atlas_rows if r.get("class_2000"))
+    reasons = Counter(why for r in changed for why in r["why"].split("; "))
+    lines.append(f"Changed class since the first atlas: **{len(changed)} of the {compared}** "
+                 "points compared" + (": " + ", ".join(f"{k} at {why}" for why, k in
+                                                        reasons.most_common()) if reasons else "")
+                 + " (`changes.csv`; a change at several steps counts at each).")
+    return "\n".join(lines) + "\n"
+
+
+def _read(path):
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--workspace", default="runs/atlas")
+    ap.add_argument("--readme", default=str(HERE / "README.md"))
+    ap.add_argument("--atlas", default=str(HERE / "atlas.csv"))
+    ap.add_argument("--points", default=str(HERE / "atlas.md"),
+                    help="the per-point table (`pyexp atlas status --markdown`)")
+    ap.add_argument("--changes", default=str(HERE / "changes.csv"))
+    args = ap.parse_args(argv)
+    for path in (args.readme, args.atlas, args.points):
+        if not Path(path).exists():
+            print(f"readme_tables: {path} does not exist (run step products first)", file=sys.stderr)
+            return 2
+    db = Path(args.workspace) / "catalog.sqlite"
+    if not db.exists():
+        print(f"readme_tables: no catalogue {db}", file=sys.stderr)
+        return 2
+    cat = Catalogue(db, readonly=True)
+    try:
+        runs = cat.final_table()
+    finally:
+        cat.close()
+    readme = Path(args.readme)
+    text = readme.read_text()
+    try:
+        text = splice(text, "summary", summary(_read(args.atlas), _read(args.changes), runs))
+        text = splice(text, "points", Path(args.points).read_text())
+    except ValueError as exc:
+        print(f"readme_tables: {exc}", file=sys.stderr)
+        return 2
+    readme.write_text(text)
+    print(f"written: {readme}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

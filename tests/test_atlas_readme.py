@@ -1,0 +1,52 @@
+"""analysis/atlas/readme_tables.py: the README's generated sections."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "analysis" / "atlas" / "readme_tables.py"
+spec = importlib.util.spec_from_file_location("readme_tables", SCRIPT)
+readme_tables = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(readme_tables)
+
+
+def test_splice_replaces_only_its_section_and_refuses_missing_markers():
+    text = ("intro\n<!-- BEGIN generated:a -->\nold a\n<!-- END generated:a -->\nmiddle\n"
+            "<!-- BEGIN generated:b -->\nold b\n<!-- END generated:b -->\nend\n")
+    out = readme_tables.splice(text, "a", "new a\nline 2\n")
+    assert out == text.replace("old a\n", "new a\nline 2\n")
+    assert readme_tables.splice(out, "a", "new a\nline 2") == out           # idempotent
+    with pytest.raises(ValueError, match="'c'"):
+        readme_tables.splice(text, "c", "x")
+    with pytest.raises(ValueError, match="found 2"):
+        readme_tables.splice(text + text, "a", "x")
+
+
+def test_summary_counts_points_wall_times_and_changes():
+    atlas_rows = [
+        {"class_2000": "flat", "run_id_2000": "r1", "class_4000": "flat", "run_id_4000": "r2",
+         "best_class": "flat", "converged": "True"},
+        {"class_2000": "elongated", "run_id_2000": "r3", "class_4000": "", "run_id_4000": "r4",
+         "best_class": "elongated", "converged": "False"},
+        {"class_2000": "", "run_id_2000": "r5", "best_class": "", "converged": "False"},
+    ]
+    runs = [{"run_id": "r1", "wall_seconds": 600.0}, {"run_id": "r2", "wall_seconds": 1800.0},
+            {"run_id": "r3", "wall_seconds": 1200.0}, {"run_id": "r4", "wall_seconds": 99.0}]
+    changes = [{"changed": "True", "why": "end time (1e5 s, not the early stop)"},
+               {"changed": "True", "why": "set-up (equal masses); end time (1e5 s, not the early stop)"},
+               {"changed": "False", "why": "changed and changed back"}]
+    text = readme_tables.summary(atlas_rows, changes, runs, ladder=(2000, 4000))
+    lines = text.splitlines()
+    assert "| 2000 | 2 of 3 | 0.5 h | 15 min (10-20) |" in lines
+    # r4 has no class at 4000 (not finished), so its wall time is not counted
+    assert "| 4000 | 1 of 3 | 0.5 h | 30 min (30-30) |" in lines
+    assert "Converged: **1 of 3** points." in lines
+    assert "Class at each point's finest resolution: flat 1, elongated 1." in lines
+    assert ("**2 of the 2** points compared: 2 at end time (1e5 s, not the early stop), "
+            "1 at set-up (equal masses)") in text
+    assert "not finished" in text
+    done = runs + [{"run_id": "f", "n_requested": 100000, "v_imp": 200.0, "theta_imp": 15.0,
+                    "status": "done", "shape_class": "elongated", "m_lr_ratio": 1.93, "b_a": 0.25,
+                    "c_a": 0.2, "t": 1e5, "steps": 10, "wall_seconds": 7200.0, "threads": 2}]
+    assert "**elongated**, M_lr/M_target = 1.930" in readme_tables.summary(atlas_rows, changes, done)
