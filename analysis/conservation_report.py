@@ -8,7 +8,11 @@ angular momentum, each relative to the scale the collision sets (the impactor's 
 M_imp v_imp, and the orbital angular momentum of the impact, which is at most M_imp v_imp
 (R_t + R_i) and is used as the scale for every angle), and the change of the total energy
 (kinetic + internal + elastic + potential) relative to the initial kinetic energy of the
-impact. The late-phase scheme (pyexp.late_phase) switches to a softer material mid-run, which changes the
+impact. The angular momentum's change is also given relative to the run's own initial |L|
+(``angular_momentum_change_of_l0``): the scale above is an upper bound, M_imp v_imp (R_t + R_i),
+which is sin(theta_imp) / 2 times the orbital angular momentum of equal bodies at most, so at
+5-15 deg a change that is small against it is a large fraction of the remnant's spin. The
+late-phase scheme (pyexp.late_phase) switches to a softer material mid-run, which changes the
 elastic energy at the switch; its energy change is reported but is not a conservation error of
 the integrator. Runs whose mass, momentum or angular momentum changed by more than the printed
 limits are listed.
@@ -20,11 +24,17 @@ import json
 import math
 from pathlib import Path
 
-#: flag limits: mass is conserved to round-off; momentum and angular momentum to the tree's
-#: force errors (gravity_theta 0.5: ~1e-3 of the forces) accumulated over the run
+#: flag limits: mass is conserved to round-off; momentum to the tree's force errors
+#: (gravity_theta 0.5: ~1e-3 of the forces) accumulated over the run; angular momentum, in
+#: addition, only up to the discretisation error of the deviatoric-stress force (Eq. 2 with
+#: the uncorrected kernel gradient; tests/test_sph.py), a torque that in a settled, spinning
+#: remnant is steady in the body frame and so drifts L along the spin axis
+#: (analysis/atlas/README.md, "What the runs conserve")
 MASS_LIMIT = 1e-12
 MOMENTUM_LIMIT = 1e-2
 ANGULAR_MOMENTUM_LIMIT = 1e-2
+#: flag limit on the angular momentum's change relative to the run's own initial |L|
+OWN_ANGULAR_MOMENTUM_LIMIT = 0.1
 
 
 def run_report(run_dir: Path) -> dict | None:
@@ -47,6 +57,7 @@ def run_report(run_dir: Path) -> dict | None:
     contact = radius + float(record.get("impactor_radius") or radius)
     p_scale = m_imp * v_imp
     l_scale = m_imp * v_imp * contact
+    l_own = math.sqrt(sum(first[k] ** 2 for k in ("lx", "ly", "lz")))
 
     def change(keys, scale):
         return math.sqrt(sum((last[k] - first[k]) ** 2 for k in keys)) / scale
@@ -61,6 +72,7 @@ def run_report(run_dir: Path) -> dict | None:
         "mass_change": abs(last["mass"] - mass) / mass,
         "momentum_change": change(("px", "py", "pz"), p_scale),
         "angular_momentum_change": change(("lx", "ly", "lz"), l_scale),
+        "angular_momentum_change_of_l0": change(("lx", "ly", "lz"), l_own) if l_own > 0 else None,
         "energy_change": (sum(last[k] for k in energy) - sum(first[k] for k in energy)) / e_impact,
         "scheme": record.get("scheme"),
     }
@@ -83,16 +95,19 @@ def main():
             writer.writerows(reports)
     for key, limit in (("mass_change", MASS_LIMIT), ("momentum_change", MOMENTUM_LIMIT),
                        ("angular_momentum_change", ANGULAR_MOMENTUM_LIMIT),
+                       ("angular_momentum_change_of_l0", OWN_ANGULAR_MOMENTUM_LIMIT),
                        ("energy_change", None)):
-        values = [r[key] for r in reports]
-        worst = max(reports, key=lambda r: abs(r[key]))
-        print(f"{key:>24}: median {sorted(values)[len(values) // 2]:.2e}, worst "
+        values = [r[key] for r in reports if r[key] is not None]
+        if not values:
+            continue
+        worst = max((r for r in reports if r[key] is not None), key=lambda r: abs(r[key]))
+        print(f"{key:>30}: median {sorted(values)[len(values) // 2]:.2e}, worst "
               f"{worst[key]:+.2e} ({worst['run_id']}, {worst['v_imp']:g} m/s, "
               f"{worst['theta_imp']:g} deg)")
         if limit is not None:
             for r in reports:
-                if abs(r[key]) > limit:
-                    print(f"{'':>26}over {limit:g}: {r['run_id']} ({r['v_imp']:g} m/s, "
+                if r[key] is not None and abs(r[key]) > limit:
+                    print(f"{'':>32}over {limit:g}: {r['run_id']} ({r['v_imp']:g} m/s, "
                           f"{r['theta_imp']:g} deg): {r[key]:.2e}")
     print(f"{len(reports)} runs" + (f"; table in {Path(args.csv).resolve()}" if args.csv else ""))
 

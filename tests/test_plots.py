@@ -249,6 +249,7 @@ def test_conservation_report_measures_the_drifts_it_is_given(tmp_path):
     assert r["mass_change"] == 0.0
     assert r["momentum_change"] == pytest.approx(5e-3)
     assert r["angular_momentum_change"] == pytest.approx(1e-3)
+    assert r["angular_momentum_change_of_l0"] == pytest.approx(1e-3 * l_scale / 1e24)
     assert r["energy_change"] == pytest.approx(-0.02)
     assert report(tmp_path / "missing") is None
 
