@@ -43,7 +43,7 @@ from .remnants import classify
 
 __all__ = ["STUDY_V_IMPS", "STUDY_THETAS", "LADDER", "MASS_MARGIN", "AXIS_MARGIN", "PointStatus",
            "near_thresholds", "judge", "point_configs", "status", "run", "status_rows", "write_rows",
-           "markdown_table", "refinement_seconds"]
+           "markdown_table", "refinement_seconds", "remaining_estimate", "COST_EXPONENT"]
 
 #: the study's grid (Sect. 3.2): v_imp 50..400 m/s by 25 and theta_imp 5..45 deg by 5
 STUDY_V_IMPS = tuple(float(v) for v in range(50, 401, 25))
@@ -248,6 +248,43 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         if report.failed and report.computed == len(report.failed):
             raise RuntimeError("every run of the round failed: " +
                                "; ".join(f"{rid}: {err}" for rid, err in report.failed[:3]))
+
+
+#: how a run's cost grows with N where no run at that N has finished yet: N particles times
+#: N^(1/3) steps (the step is set by h ~ N^(-1/3)), so cost ~ N^(4/3)
+COST_EXPONENT = 4.0 / 3.0
+
+
+def remaining_estimate(points, ladder=LADDER) -> dict:
+    """The runs still wanted now (each point's next rung, and both first rungs of a point not
+    yet run at either) and their estimated wall seconds, per N: {N: (runs, seconds)}. The
+    cost of a run at N is the median wall time of the finished runs at N, else that at the
+    nearest finished N scaled by (N / N_done)^COST_EXPONENT (None when nothing has finished).
+    Refinement that later rungs will ask for is not counted: it depends on their outcomes."""
+    walls = {}
+    for p in points:
+        for n, o in p.outcomes.items():
+            if o.get("wall_seconds"):
+                walls.setdefault(n, []).append(float(o["wall_seconds"]))
+    median = {n: sorted(w)[len(w) // 2] if len(w) % 2 else 0.5 * sum(sorted(w)[len(w) // 2 - 1:
+              len(w) // 2 + 1]) for n, w in walls.items()}
+    wanted = {}
+    for p in points:
+        if p.next_n is None:
+            continue
+        for n in _wanted(p, ladder):
+            wanted[n] = wanted.get(n, 0) + 1
+    out = {}
+    for n, count in sorted(wanted.items()):
+        if n in median:
+            cost = median[n]
+        elif median:
+            near = min(median, key=lambda m: abs(math.log(n / m)))
+            cost = median[near] * (n / near) ** COST_EXPONENT
+        else:
+            cost = None
+        out[n] = (count, None if cost is None else count * cost)
+    return out
 
 
 def refinement_seconds(points, ladder=LADDER) -> float:

@@ -720,6 +720,11 @@ def _print_atlas(points, ladder) -> None:
     done = sum(p.converged for p in points)
     print(f"{done} of {len(points)} points converged; "
           f"{sum(p.next_n is not None for p in points)} need another run")
+    from . import atlas
+
+    for n, (count, seconds) in atlas.remaining_estimate(points, ladder).items():
+        cost = f"~{seconds / 3600:.1f} h of one thread" if seconds is not None else "cost unknown"
+        print(f"  to run at N = {n}: {count} ({cost}, from the finished runs' wall times)")
 
 
 def cmd_atlas(args) -> int:

@@ -264,3 +264,22 @@ def test_hit_and_run_edges_lie_between_neighbours_that_differ_and_only_where_bot
             expected.add(((v - 12.5, y), (v + 12.5, y)))
     assert edges == expected and len(expected) == 5
     assert not any(abs(x0 - 162.5) < 1e-9 and y0 > 17.0 for (x0, y0), _ in edges)  # next to the gap
+
+
+def test_remaining_estimate_counts_the_wanted_runs_and_scales_the_cost_with_n():
+    def point(walls):
+        p = atlas.PointStatus(100.0, 15.0)
+        for n, w in walls.items():
+            p.classes[n] = "flat"
+            p.outcomes[n] = {"m_lr_ratio": 1.9, "b_a": 0.8, "c_a": 0.3, "wall_seconds": w}
+        return atlas.judge(p)
+    points = [point({}), point({2000: 100.0}), point({2000: 300.0}), point({2000: 200.0})]
+    # one point wants both first rungs, three want N = 4000; nothing finished at 4000 yet
+    est = atlas.remaining_estimate(points)
+    assert est[2000] == (1, pytest.approx(200.0))
+    assert est[4000] == (4, pytest.approx(4 * 200.0 * 2.0 ** atlas.COST_EXPONENT))
+    assert atlas.remaining_estimate([point({})]) == {2000: (1, None), 4000: (1, None)}
+    # a finished run at 4000 sets that rung's cost; converged points want nothing
+    done = point({2000: 100.0, 4000: 1000.0})
+    assert done.converged and atlas.remaining_estimate([done]) == {}
+    assert atlas.remaining_estimate(points + [done])[4000] == (4, pytest.approx(4000.0))
