@@ -567,6 +567,8 @@ def _plot_run(args) -> int:
 
     if not args.run:
         return _fail_input(f"plot {args.kind} needs --run RUN_ID")
+    if args.extent is not None and not (math.isfinite(args.extent) and args.extent > 0):
+        return _fail_input(f"--extent {args.extent} must be a positive number of km")
     try:
         run_dir = rundir.find_run_dir(args.run, _workspace(args))
     except FileNotFoundError as exc:
@@ -582,7 +584,8 @@ def _plot_run(args) -> int:
                 return _fail_input(f"--index {index}: the run has {len(snaps)} snapshots")
             plots.snapshot_figure(snaps[index], out, args.color, args.axis, pdf=args.pdf)
         else:
-            plots.sequence_figure(snaps, out, args.color, args.axis, pdf=args.pdf)
+            plots.sequence_figure(snaps, out, args.color, args.axis, pdf=args.pdf,
+                                  extent_km=args.extent)
     except ValueError as exc:
         return _fail_input(str(exc))
     print(f"figure written to {out.resolve()}")
@@ -1240,6 +1243,8 @@ def _add_plot(sub) -> None:
     p.add_argument("--index", type=int, help="snapshot number (default: the last)")
     p.add_argument("--color", choices=["body", "damage", "density"], default="damage")
     p.add_argument("--axis", choices=["x", "y", "z"], default="z", help="projection axis")
+    p.add_argument("--extent", type=float, help="sequence: half-width of every panel about the "
+                                                "centre of mass (km; default: from the particles)")
     p.add_argument("--where", help="SQL condition on the runs table, e.g. \"n_particles = 4000\"")
     p.add_argument("--out", help="output PNG (default WORKSPACE/KIND.png)")
     p.add_argument("--pdf", action="store_true", help="also write a PDF")

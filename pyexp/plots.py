@@ -298,8 +298,11 @@ def snapshot_figure(snapshot_path, out_path, colour_by="damage", along="z", pdf=
     return _save(fig, plt, out_path, pdf)
 
 
-def sequence_figure(snapshot_paths, out_path, colour_by="damage", along="z", pdf=False) -> Path:
-    """A time sequence of a run: one panel per snapshot (t = 0 ... end), same scale."""
+def sequence_figure(snapshot_paths, out_path, colour_by="damage", along="z", pdf=False,
+                    extent_km: float | None = None) -> Path:
+    """A time sequence of a run: one panel per snapshot (t = 0 ... end), all on one scale:
+    +-``extent_km`` about the centre of mass, or (None) the widest panel's 99th percentile of
+    the particles' distances, which at late times is set by the debris."""
     from . import snapshots  # noqa: PLC0415
 
     plt = _plt()
@@ -311,7 +314,10 @@ def sequence_figure(snapshot_paths, out_path, colour_by="damage", along="z", pdf
     rows = int(math.ceil(len(datas) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.8 * rows), constrained_layout=True,
                              squeeze=False)
-    extent = max(_snapshot_panel(ax, d, colour_by, along)[1] for ax, d in zip(axes.flat, datas))
+    if extent_km is not None and not (math.isfinite(extent_km) and extent_km > 0):
+        raise ValueError(f"extent {extent_km} km must be a positive number")
+    extent = extent_km or max(_snapshot_panel(ax, d, colour_by, along)[1]
+                              for ax, d in zip(axes.flat, datas))
     for ax in axes.flat:
         ax.cla()
     sc = None

@@ -97,7 +97,7 @@ def test_resolution_figure_needs_one_condition(tmp_path, capsys):
     _non_blank(out)
 
 
-def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch):
+def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch, capsys):
     from pyexp import config as cfg, simulation
 
     monkeypatch.setenv("PYEXP_CACHE", str(tmp_path / "cache"))
@@ -128,6 +128,21 @@ def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch):
                                 f"theta_imp = {conf.impact.theta_imp:g} deg, N = {n}"), title
     assert len(titles) == 3
     assert plots.snapshot_run(lone)["run_id"] == result.run_id
+    # --extent: every panel of the sequence spans +-extent km about the centre of mass
+    limits, save = [], plots._save
+
+    def recording(fig, plt, out_path, pdf):
+        limits.extend(ax.get_xlim() + ax.get_ylim() for ax in fig.axes if ax.get_title())
+        return save(fig, plt, out_path, pdf)
+
+    monkeypatch.setattr(plots, "_save", recording)
+    assert cli.main(["plot", "sequence", "--run", result.run_id, "--extent", "123",
+                     "--workspace", str(ws), "--out", str(tmp_path / "e.png")]) == 0
+    assert len(limits) == len(snaps) and set(limits) == {(-123.0, 123.0, -123.0, 123.0)}
+    capsys.readouterr()
+    assert cli.main(["plot", "sequence", "--run", result.run_id, "--extent", "-1",
+                     "--workspace", str(ws)]) == 2
+    assert "--extent -1" in capsys.readouterr().err
 
 
 def _titles_of_saved_figures(monkeypatch):
