@@ -13,7 +13,7 @@ from . import remnants, snapshots
 
 __all__ = ["remnant_figure", "outcome_maps", "comparison_figure", "snapshot_figure", "sequence_figure",
            "resolution_figure", "snapshot_run", "snapshot_title", "read_catalogue_export",
-           "CLASS_MARKERS", "NO_LCDB_NOTE", "hit_and_run_edges"]
+           "CLASS_MARKERS", "NO_LCDB_NOTE", "hit_and_run_edges", "grid_edges"]
 
 
 def remnant_figure(snapshot_path, out_path, m_target: float, title: str = "") -> dict:
@@ -85,8 +85,9 @@ def outcome_maps(rows, out_path, v_esc: float, title: str = "", pdf: bool = Fals
     """Maps over (v_imp, theta_imp) of catalogue rows (``Catalogue.final_table``): M_lr/M_target,
     b/a, c/a (colours) and the shape class (markers), with the curves of the study overlaid
     (v_imp = 1.6 v_esc, theta_imp = 30 deg, v_imp sin(theta_imp) = 0.5 v_esc, and the
-    M_lr = 0.4 M_target contour where there are enough runs). Runs that are not done, or done
-    without an outcome, are drawn as grey crosses labelled by their status: never dropped."""
+    M_lr = 0.4 M_target threshold, drawn between neighbouring runs: ``grid_edges``). Runs
+    that are not done, or done without an outcome, are drawn as grey crosses labelled by
+    their status: never dropped."""
     plt = _plt()
     done = [r for r in rows if r["status"] == "done" and r.get("m_lr_ratio") is not None]
     missing = [r for r in rows if r not in done]
@@ -109,6 +110,11 @@ def outcome_maps(rows, out_path, v_esc: float, title: str = "", pdf: bool = Fals
             ax.scatter([r["v_imp"] for r in pts], [r["theta_imp"] for r in pts], marker=marker,
                        color=colour, s=90, edgecolors="k", label=cls)
     ax.set_title("shape class")
+    # the super-catastrophic threshold of Table 1 between neighbouring points that were run
+    super_catastrophic_edges = grid_edges(
+        {(r["v_imp"], r["theta_imp"]): r["m_lr_ratio"] for r in done},
+        remnants.SUPER_CATASTROPHIC_MASS_RATIO, [r["v_imp"] for r in rows],
+        [r["theta_imp"] for r in rows])
     for ax in axes.flat:
         if missing:
             ax.scatter([r["v_imp"] for r in missing], [r["theta_imp"] for r in missing], marker="x",
@@ -118,13 +124,7 @@ def outcome_maps(rows, out_path, v_esc: float, title: str = "", pdf: bool = Fals
         ax.axhline(30.0, color="k", ls=":", lw=1, label="theta_imp = 30 deg")
         ax.plot(0.5 * v_esc / np.sin(np.radians(theta)), theta, "k-.", lw=1,
                 label="v_imp sin(theta_imp) = 0.5 v_esc")
-        if len(done) >= 3:
-            try:
-                ax.tricontour([r["v_imp"] for r in done], [r["theta_imp"] for r in done],
-                              [r["m_lr_ratio"] for r in done], levels=[0.4], colors="r", linewidths=1.5)
-                ax.plot([], [], "r-", lw=1.5, label="M_lr = 0.4 M_target")
-            except (ValueError, RuntimeError):
-                pass                      # degenerate (collinear) points: no contour
+        _draw_edges(ax, super_catastrophic_edges, "r", 1.5, "M_lr = 0.4 M_target")
         ax.set_xlim(0, vmax)
         ax.set_ylim(0, 50)
         ax.set_xlabel("v_imp (m/s)")
@@ -420,40 +420,53 @@ def _grid_axes(ax, points, v_esc):
     top.set_xlabel("v_imp / v_esc")
 
 
-def hit_and_run_edges(points) -> list:
-    """The merging / hit-and-run transition as cell edges of the grid: for every two
-    neighbouring grid points (next in v_imp at the same theta, or next in theta at the same
-    v_imp) whose hit-and-run flags at their finest resolution differ, the segment
-    ((x0, y0), (x1, y1)) halfway between them, one grid spacing long. Only points that have
-    been run count, so a partly computed grid shows the transition only where it is known."""
-    flag = {(p.v_imp, p.theta_imp): bool(p.outcomes[p.finest_n]["hit_and_run"]) for p in points
-            if p.classes and p.outcomes[p.finest_n].get("hit_and_run") is not None}
-    vs = sorted({p.v_imp for p in points})
-    ts = sorted({p.theta_imp for p in points})
+def grid_edges(values: dict, level: float, vs=None, thetas=None) -> list:
+    """Where a quantity crosses ``level`` on the (v_imp, theta_imp) grid, as cell edges: for
+    every two neighbouring grid points (next in v_imp at the same theta, or next in theta at
+    the same v_imp) that both have a value (``values[(v_imp, theta)]``), one below ``level``
+    and one at or above it, the segment ((x0, y0), (x1, y1)) halfway between them, one grid
+    spacing long. Points without a value break no edge, so a partly computed grid shows the
+    crossing only where it is known (a contour interpolated over the gaps would invent it).
+    ``vs``, ``thetas``: the grid's values (default: those of ``values``)."""
+    vs = sorted(set(vs) if vs is not None else {v for v, _ in values})
+    ts = sorted(set(thetas) if thetas is not None else {t for _, t in values})
+    above = {k: val >= level for k, val in values.items() if val is not None and math.isfinite(val)}
+    dt = 0.5 * ((ts[1] - ts[0]) if len(ts) > 1 else 1.0)
+    dv = 0.5 * ((vs[1] - vs[0]) if len(vs) > 1 else 1.0)
     edges = []
     for i, v in enumerate(vs):
         for j, t in enumerate(ts):
-            here = flag.get((v, t))
+            here = above.get((v, t))
             if here is None:
                 continue
-            if i + 1 < len(vs) and flag.get((vs[i + 1], t), here) != here:
+            if i + 1 < len(vs) and above.get((vs[i + 1], t), here) != here:
                 x = 0.5 * (v + vs[i + 1])
-                dt = 0.5 * ((ts[1] - ts[0]) if len(ts) > 1 else 1.0)
                 edges.append(((x, t - dt), (x, t + dt)))
-            if j + 1 < len(ts) and flag.get((v, ts[j + 1]), here) != here:
+            if j + 1 < len(ts) and above.get((v, ts[j + 1]), here) != here:
                 y = 0.5 * (t + ts[j + 1])
-                dv = 0.5 * ((vs[1] - vs[0]) if len(vs) > 1 else 1.0)
                 edges.append(((v - dv, y), (v + dv, y)))
     return edges
 
 
+def hit_and_run_edges(points) -> list:
+    """The merging / hit-and-run transition (``grid_edges`` of the hit-and-run flag at each
+    point's finest resolution) over the grid of ``points`` (``pyexp.atlas.PointStatus``)."""
+    flags = {(p.v_imp, p.theta_imp): float(bool(p.outcomes[p.finest_n]["hit_and_run"]))
+             for p in points
+             if p.classes and p.outcomes[p.finest_n].get("hit_and_run") is not None}
+    return grid_edges(flags, 0.5, [p.v_imp for p in points], [p.theta_imp for p in points])
+
+
+def _draw_edges(ax, edges, colour, width, label):
+    for (x0, y0), (x1, y1) in edges:
+        ax.plot([x0, x1], [y0, y1], color=colour, lw=width, solid_capstyle="butt")
+    if edges:
+        ax.plot([], [], color=colour, lw=width, label=label)
+
+
 def _hit_and_run_boundary(ax, points):
     """Draws ``hit_and_run_edges`` (nothing where no two neighbours differ)."""
-    edges = hit_and_run_edges(points)
-    for (x0, y0), (x1, y1) in edges:
-        ax.plot([x0, x1], [y0, y1], color="tab:cyan", lw=2.5, solid_capstyle="butt")
-    if edges:
-        ax.plot([], [], color="tab:cyan", lw=2.5, label="merging | hit-and-run")
+    _draw_edges(ax, hit_and_run_edges(points), "tab:cyan", 2.5, "merging | hit-and-run")
 
 
 def atlas_figures(points, out_dir, v_esc: float, ladder, observed_stats=None, lightcurve_rows=(),

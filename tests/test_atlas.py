@@ -283,3 +283,13 @@ def test_remaining_estimate_counts_the_wanted_runs_and_scales_the_cost_with_n():
     done = point({2000: 100.0, 4000: 1000.0})
     assert done.converged and atlas.remaining_estimate([done]) == {}
     assert atlas.remaining_estimate(points + [done])[4000] == (4, pytest.approx(4000.0))
+
+
+def test_grid_edges_of_a_level_skip_missing_and_non_finite_values():
+    values = {(100.0, 10.0): 1.9, (125.0, 10.0): 0.3, (150.0, 10.0): 0.1,
+              (100.0, 15.0): 0.4, (125.0, 15.0): None, (150.0, 15.0): float("nan")}
+    edges = set(plots.grid_edges(values, 0.4))
+    # 1.9 | 0.3 in v at 10 deg; 0.3 -> 0.1 stays below; 1.9 -> 0.4 (at the level: above) no edge;
+    # the None and NaN neighbours make none
+    assert edges == {((112.5, 7.5), (112.5, 12.5))}
+    assert plots.grid_edges({}, 0.4, [100.0], [10.0]) == []
