@@ -50,3 +50,18 @@ def test_summary_counts_points_wall_times_and_changes():
                     "status": "done", "shape_class": "elongated", "m_lr_ratio": 1.93, "b_a": 0.25,
                     "c_a": 0.2, "t": 1e5, "steps": 10, "wall_seconds": 7200.0, "threads": 2}]
     assert "**elongated**, M_lr/M_target = 1.930" in readme_tables.summary(atlas_rows, changes, done)
+
+
+def test_early_stop_summary_counts_passes_savings_and_worst_misses():
+    def row(criterion, v, t_stop, passes, m, a):
+        return {"criterion": criterion, "v_imp": v, "theta_imp": "15", "n_total": "2000",
+                "t_stop_s": str(t_stop), "t_end_s": "100000", "passes": str(passes),
+                "m_lr_rel_change": str(m), "axis_change": str(a)}
+    rows = [row("loose", "50", 20000, True, 0.0, 0.001), row("loose", "300", 60000, False, -0.046, 0.02),
+            row("tight", "50", 80000, True, 0.0, 0.0), row("tight", "300", 100000, True, 0.0, 0.0),
+            row("tight", "375", 100000, False, 0.1, float("inf"))]
+    text = readme_tables.early_stop_summary(rows)
+    assert "Over the 3 runs done so far" in text
+    assert "| loose | 1 of 2 | 60 % | 4.6 % | 0.020 |" in text
+    assert "| tight | 2 of 3 | 7 % | 10.0 % | 0.000 (1 without axes at one end) |" in text
+    assert "No run" in readme_tables.early_stop_summary([])

@@ -9,8 +9,8 @@ since the first atlas) is written between marker lines
     <!-- END generated:NAME -->
 
 so that the text and the numbers cannot drift apart. Sections: ``summary`` (progress, wall
-times, classes, changes) and ``points`` (the per-point table of ``pyexp atlas status
---markdown``). Run by step ``products`` of make_atlas.sh:
+times, classes, changes), ``points`` (the per-point table of ``pyexp atlas status
+--markdown``) and ``earlystop`` (the stop criteria replayed on every run done). Run by step ``products`` of make_atlas.sh:
 
     .venv/bin/python analysis/atlas/readme_tables.py --workspace runs/atlas
 """
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import re
 import statistics
 import sys
@@ -97,6 +98,34 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER) -> str:
     return "\n".join(lines) + "\n"
 
 
+def early_stop_summary(rows) -> str:
+    """The ``earlystop`` section: for each criterion of ``early_stop.csv`` (rows of
+    early_stop_study.py), at how many of the points run so far it gives the outcome at 1e5 s
+    within the tolerances, the simulated time it would save, and its worst misses."""
+    by = {}
+    for r in rows:
+        by.setdefault(r["criterion"], []).append(r)
+    if not by:
+        return "No run has recorded its outcome to 1e5 s yet.\n"
+    points = len({(r["v_imp"], r["theta_imp"], r["n_total"]) for r in rows})
+    lines = [f"Over the {points} runs done so far (all resolutions):", "",
+             "| criterion | passes | simulated time saved | worst M_lr miss | worst axis miss |",
+             "|---|---|---|---|---|"]
+    for name, sel in by.items():
+        t_end = sum(float(r["t_end_s"]) for r in sel)
+        saved = sum(float(r["t_end_s"]) - float(r["t_stop_s"]) for r in sel) / t_end
+        mass = max(abs(_num(r["m_lr_rel_change"]) or 0.0) for r in sel)
+        axes = [abs(_num(r["axis_change"]) or 0.0) for r in sel]
+        finite = [a for a in axes if math.isfinite(a)]
+        axis = f"{max(finite):.3f}" if finite else "-"
+        if len(finite) < len(axes):       # a remnant too small to have axes at one of the times
+            axis += f" ({len(axes) - len(finite)} without axes at one end)"
+        passes = sum(r["passes"] == "True" for r in sel)
+        lines.append(f"| {name} | {passes} of {len(sel)} | {100 * saved:.0f} % | "
+                     f"{100 * mass:.1f} % | {axis} |")
+    return "\n".join(lines) + "\n"
+
+
 def _read(path):
     path = Path(path)
     if not path.exists():
@@ -113,6 +142,7 @@ def main(argv=None) -> int:
     ap.add_argument("--points", default=str(HERE / "atlas.md"),
                     help="the per-point table (`pyexp atlas status --markdown`)")
     ap.add_argument("--changes", default=str(HERE / "changes.csv"))
+    ap.add_argument("--early-stop", dest="early_stop", default=str(HERE / "early_stop.csv"))
     args = ap.parse_args(argv)
     for path in (args.readme, args.atlas, args.points):
         if not Path(path).exists():
@@ -132,6 +162,7 @@ def main(argv=None) -> int:
     try:
         text = splice(text, "summary", summary(_read(args.atlas), _read(args.changes), runs))
         text = splice(text, "points", Path(args.points).read_text())
+        text = splice(text, "earlystop", early_stop_summary(_read(args.early_stop)))
     except ValueError as exc:
         print(f"readme_tables: {exc}", file=sys.stderr)
         return 2
