@@ -45,11 +45,20 @@ def test_summary_counts_points_wall_times_and_changes():
     assert "Class at each point's finest resolution: flat 1, elongated 1." in lines
     assert ("**2 of the 2** points compared: 2 at end time (1e5 s, not the early stop), "
             "1 at set-up (equal masses)") in text
-    assert "not finished" in text
+    assert "not finished" in text and "Still to run" not in text
+    text = readme_tables.summary(atlas_rows, changes, runs, ladder=(2000, 4000),
+                                 remaining={2000: (1, 900.0), 4000: (2, None)})
+    assert "Still to run (refinement that later outcomes ask for not counted): 1 at N = 2000, " \
+           "~0.2 h of one thread; 2 at N = 4000." in text
     done = runs + [{"run_id": "f", "n_requested": 100000, "v_imp": 200.0, "theta_imp": 15.0,
                     "status": "done", "shape_class": "elongated", "m_lr_ratio": 1.93, "b_a": 0.25,
                     "c_a": 0.2, "t": 1e5, "steps": 10, "wall_seconds": 7200.0, "threads": 2}]
     assert "**elongated**, M_lr/M_target = 1.930" in readme_tables.summary(atlas_rows, changes, done)
+    running = runs + [{"run_id": "f", "n_requested": 100000, "v_imp": 200.0, "theta_imp": 15.0,
+                       "status": "running", "t": 1234.0, "t_end": 1e5, "steps": 99,
+                       "wall_seconds": 3600.0}]
+    assert ("not finished (running at t = 1.23e+03 s of 1e+05 s, 99 steps, 1.0 h wall so far)"
+            in readme_tables.summary(atlas_rows, changes, running))
 
 
 def test_early_stop_summary_counts_passes_savings_and_worst_misses():

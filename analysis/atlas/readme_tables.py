@@ -26,6 +26,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from pyexp import atlas
+from pyexp import config as cfg
 from pyexp.atlas import LADDER
 from pyexp.catalogue import Catalogue
 
@@ -54,9 +56,10 @@ def _hours(seconds) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def summary(atlas_rows, changes_rows, runs, ladder=LADDER) -> str:
+def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None) -> str:
     """The ``summary`` section: per N the points done and their wall time, the convergence,
-    the classes at the finest N, the changes since the first atlas, and the 1e5-particle run.
+    the classes at the finest N, the changes since the first atlas, the 1e5-particle run and
+    (``remaining``: ``pyexp.atlas.remaining_estimate``) what is still to run.
     ``runs`` are catalogue rows (``Catalogue.final_table``)."""
     by_id = {r["run_id"]: r for r in runs}
     lines = ["| N (particles) | points done | wall time, all runs | per run (median, range) |",
@@ -80,8 +83,17 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER) -> str:
                      f"{f['steps']} steps, {_hours(f['wall_seconds'])} wall on "
                      f"{f['threads']} thread(s) (run {f['run_id']}).")
     else:
+        started = [r for r in runs if r.get("n_requested") == FULL_N and r.get("v_imp") == FULL_V_IMP
+                   and r.get("theta_imp") == FULL_THETA]
+        where = (f" ({started[-1].get('status')} at t = {started[-1].get('t') or 0:.3g} s of "
+                 f"{started[-1].get('t_end') or 0:.3g} s, {started[-1].get('steps') or 0} steps, "
+                 f"{_hours(started[-1].get('wall_seconds') or 0)} wall so far)" if started else "")
         lines.append(f"The {FULL_N}-particle run ({FULL_V_IMP:g} m/s, {FULL_THETA:g} deg): "
-                     "not finished.")
+                     f"not finished{where}.")
+    if remaining:
+        lines += ["", "Still to run (refinement that later outcomes ask for not counted): " + "; ".join(
+            f"{count} at N = {n}" + (f", ~{sec / 3600:.1f} h of one thread" if sec else "")
+            for n, (count, sec) in remaining.items()) + "."]
     converged = sum(1 for r in atlas_rows if r.get("converged") == "True")
     lines += ["", f"Converged: **{converged} of {len(atlas_rows)}** points."]
     classes = Counter(r["best_class"] for r in atlas_rows if r.get("best_class"))
@@ -142,6 +154,8 @@ def main(argv=None) -> int:
     ap.add_argument("--points", default=str(HERE / "atlas.md"),
                     help="the per-point table (`pyexp atlas status --markdown`)")
     ap.add_argument("--changes", default=str(HERE / "changes.csv"))
+    ap.add_argument("--config", default=str(HERE / "atlas.toml"),
+                    help="the atlas's run settings (as for `pyexp atlas status`)")
     ap.add_argument("--early-stop", dest="early_stop", default=str(HERE / "early_stop.csv"))
     args = ap.parse_args(argv)
     for path in (args.readme, args.atlas, args.points):
@@ -159,8 +173,11 @@ def main(argv=None) -> int:
         cat.close()
     readme = Path(args.readme)
     text = readme.read_text()
+    base = cfg.load(args.config)
+    remaining = atlas.remaining_estimate(atlas.status(base, runs))
     try:
-        text = splice(text, "summary", summary(_read(args.atlas), _read(args.changes), runs))
+        text = splice(text, "summary", summary(_read(args.atlas), _read(args.changes), runs,
+                                               remaining=remaining))
         text = splice(text, "points", Path(args.points).read_text())
         text = splice(text, "earlystop", early_stop_summary(_read(args.early_stop)))
     except ValueError as exc:
