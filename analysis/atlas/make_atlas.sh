@@ -15,12 +15,16 @@
 #              ~5 min each on one thread; `early_stop_study.py` replays stop criteria on them
 #   grid       `pyexp atlas run`: all 135 points at 2000 and 4000 particles, then refinement at
 #              8000 and 16000 of every point whose class moved or lies near a threshold of
-#              Table 1 (pyexp.atlas). ~5 min a run at 2000 and ~15 at 4000 on one thread, two
-#              at a time: ~6 h and ~17 h. No refinement round starts once the refinement runs
-#              have recorded BUDGET_HOURS of wall time in all (over every call: it survives
-#              kills and sessions).
-#   full       the 200 m/s, 15 deg collision with 1e5 particles to 1e5 s, late phase (~11 h on
-#              two threads), snapshots at the times of the study's Fig. 2
+#              Table 1 (pyexp.atlas). Measured at 2000: 2-7 min a run (median 4) on one
+#              thread of this machine shared with another run, ~9 h for the 135; 4000: ~9 min
+#              a run by N^(4/3), ~20 h; 8000 and 16 000: ~25 and ~60 min a run. No refinement
+#              round starts once the refinement runs have recorded BUDGET_HOURS of wall time
+#              in all (over every call: it survives kills and sessions). `pyexp atlas status`
+#              prints what is still to run and its cost from the runs done.
+#   full       the 200 m/s, 15 deg collision with 1e5 particles to 1e5 s, late phase,
+#              snapshots at the times of the study's Fig. 2. Measured: 3-5 steps/s on one
+#              shared thread at dt ~ 0.24 s before the late phase: ~15 h on one thread
+#              (FULL_THREADS=1 beside one grid worker, as it was run), less on two
 #   products   tables and figures from the catalogue (minutes)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
