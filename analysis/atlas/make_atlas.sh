@@ -83,8 +83,13 @@ for step in $STEPS; do
       # every resolution of 200 m/s, 15 deg (the ladder's and the 1e5-particle run)
       pyexp plot resolution --workspace "$WS" --out "$here/resolution_200_15.png" \
         --where "v_imp = 200 AND theta_imp = 15 AND t_end = 100000"
-      pyexp catalog --workspace "$WS" query "SELECT n_particles, t, steps, wall_seconds, threads,
-        run_id FROM runs WHERE v_imp = 200 AND theta_imp = 15 ORDER BY n_particles" \
+      # ... and as a table: each run's outcome at its last measured time beside its cost
+      pyexp catalog --workspace "$WS" query "SELECT r.n_particles, o.shape_class,
+        round(o.m_lr_ratio, 3) AS m_lr, round(o.b_a, 3) AS b_a, round(o.c_a, 3) AS c_a,
+        round(o.t) AS t_outcome, r.steps, round(r.wall_seconds) AS wall_s, r.threads, r.status,
+        r.run_id FROM runs r LEFT JOIN outcomes o ON o.run_id = r.run_id
+        AND o.t = (SELECT max(t) FROM outcomes WHERE run_id = r.run_id)
+        WHERE r.v_imp = 200 AND r.theta_imp = 15 ORDER BY r.n_particles" \
         > "$here/resolution_200_15.txt"
       pyexp catalog --workspace "$WS" export "$here/runs.csv"
       "$PY" "$here/early_stop_study.py" --workspace "$WS" --csv "$here/early_stop.csv"
