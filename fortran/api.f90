@@ -132,11 +132,14 @@ contains
   !> cfl_longitudinal: 1 to use the P-wave speed in the time step (see integrator), 0 the bulk one.
   !> pair_single: 1 for the single-precision pair loop of sph_solid (Numerics.pair_precision
   !> "single"), 0 for double (the default).
+  !> stress_corrected: 1 for the angular-momentum-conserving stress force of sph_solid
+  !> (Numerics.stress_force "corrected"), 0 for Eq. (2) as the paper writes it (the default).
   subroutine set_numerics(alpha_vis, beta_vis, eps_vis, bl_max_condition, c_cfl, dt_max, skin, &
-                          cfl_longitudinal, pair_single)
+                          cfl_longitudinal, pair_single, stress_corrected)
     real(dp), intent(in) :: alpha_vis, beta_vis, eps_vis, bl_max_condition, c_cfl, dt_max, skin
-    integer(i4), intent(in) :: cfl_longitudinal, pair_single
-    call sph_set_parameters(alpha_vis, beta_vis, eps_vis, bl_max_condition, pair_single /= 0)
+    integer(i4), intent(in) :: cfl_longitudinal, pair_single, stress_corrected
+    call sph_set_parameters(alpha_vis, beta_vis, eps_vis, bl_max_condition, pair_single /= 0, &
+                            stress_corrected /= 0)
     call integrator_set_parameters(c_cfl, dt_max, skin, cfl_longitudinal /= 0)
   end subroutine set_numerics
 

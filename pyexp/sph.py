@@ -33,6 +33,9 @@ MAX_MATERIALS = 8
 PHASES = ("neighbours", "sph_setup", "sph_pairs", "damage", "plasticity", "integration",
           "gravity_build", "gravity_walk")
 
+#: the values of Numerics.stress_force (the default first)
+STRESS_FORCES = ("paper", "corrected")
+
 #: the statistics arrays of api.f90's derivatives, advance and gravity, by position
 DERIVATIVE_STATS = ("bonet_lok_fallbacks", "pairs", "rebuilt")
 ADVANCE_STATS = ("steps", "rebuilds", "bonet_lok_fallbacks", "pairs", "gravity_evaluations")
@@ -148,6 +151,20 @@ class Numerics:
       independent of the thread count). Costs 64 bytes per particle for the 32-bit copy.
       Measured at N = 1e5 on two threads: the derivatives 0.83 and a step 0.90 of the time of
       double (docs/performance.md). Accumulating in double was slower than double itself.
+    - ``stress_force``: the deviatoric part of the momentum equation (``fortran/sph_solid.f90``,
+      whose header derives both properties below). ``"paper"`` (default): Eq. (2) of Sugiura et
+      al. 2018 as written, m_j (S_i / rho_i^2 + S_j / rho_j^2) . grad_i W_ij, which is not central
+      for an anisotropic stress and so conserves angular momentum only to the discretisation
+      error. ``"corrected"`` (opt-in): the volume form with the Bonet-Lok-corrected gradient
+      (Bonet & Lok 1999, Comput. Methods Appl. Mech. Engrg. 174, 223),
+      (1/rho_i) sum_j V_j (S_i L_i + S_j L_j) . grad_i W_ij, V_j = m_j / rho_j, with the heating
+      (1/rho_i) S_i : (A_i L_i) from the corrected velocity gradient of Eq. (11). It conserves
+      linear and angular momentum and exchanges kinetic and internal energy exactly (to
+      round-off, for any densities), except the torque of particles where L_i falls back to the
+      identity (``bl_max_condition``; with ``bonet_lok=False`` everywhere). Pressure and
+      artificial viscosity stay as in Eq. (2). It needs L_j of every neighbour, so the kernels
+      run a second pass over the lists, and it has a double-precision loop only
+      (``pair_precision`` must be ``"double"``).
     """
 
     alpha_vis: float = 1.0
@@ -173,6 +190,7 @@ class Numerics:
     plasticity: bool = True
     external_acceleration: tuple = (0.0, 0.0, 0.0)
     pair_precision: str = "double"
+    stress_force: str = "paper"
 
     def __post_init__(self):
         if self.cfl_speed not in ("longitudinal", "bulk"):
@@ -180,6 +198,13 @@ class Numerics:
         if self.pair_precision not in ("double", "single"):
             raise ValueError(f"Numerics.pair_precision = {self.pair_precision!r} must be 'double' or "
                              "'single'")
+        if self.stress_force not in STRESS_FORCES:
+            raise ValueError(f"Numerics.stress_force = {self.stress_force!r} must be one of "
+                             + ", ".join(repr(s) for s in STRESS_FORCES))
+        if self.stress_force == "corrected" and self.pair_precision != "double":
+            raise ValueError("Numerics.stress_force = 'corrected' has a double-precision pair loop "
+                             f"only: Numerics.pair_precision = {self.pair_precision!r} must be "
+                             "'double' with it")
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, (str, tuple)):
@@ -219,11 +244,13 @@ class Numerics:
 
 def identity_fields(numerics: Numerics) -> dict:
     """The fields of ``numerics`` that identify what is computed (run ids, cache keys): all of
-    them, less ``pair_precision`` at its default "double", so that the ids and keys made before
-    the field existed stay what they were."""
+    them, less ``pair_precision`` at its default "double" and ``stress_force`` at its default
+    "paper", so that the ids and keys made before those fields existed stay what they were."""
     out = asdict(numerics)
     if out.get("pair_precision") == "double":
         del out["pair_precision"]
+    if out.get("stress_force") == "paper":
+        del out["stress_force"]
     return out
 
 
@@ -316,7 +343,8 @@ def configure(numerics: Numerics, materials) -> None:
                    numerics.bl_max_condition if numerics.bonet_lok else 0.0,
                    numerics.c_cfl, numerics.dt_max, numerics.skin,
                    int(numerics.cfl_speed == "longitudinal"),
-                   int(numerics.pair_precision == "single"))
+                   int(numerics.pair_precision == "single"),
+                   int(numerics.stress_force == "corrected"))
     k.set_gravity(int(bool(numerics.self_gravity)), numerics.gravity_theta,
                   int(numerics.gravity_leaf_size), int(numerics.gravity_every),
                   int(numerics.gravity_max_every), numerics.gravity_eta)
