@@ -1,5 +1,8 @@
 """Conservation, Bonet-Lok correction, viscosity, elastic waves and energy of the SPH core."""
 
+import dataclasses
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -33,6 +36,99 @@ def test_energy_exchange_is_exact_for_uniform_density():
     assert b["energy_rate_rel"] < 1e-13
     b = verification.momentum_budget(verification.random_cube())
     assert b["energy_rate_rel"] < 1e-3
+
+
+def _corrected(state):
+    state.numerics = dataclasses.replace(state.numerics, stress_force="corrected")
+    return state
+
+
+def test_corrected_stress_force_conserves_angular_momentum_to_round_off():
+    # Numerics.stress_force = "corrected": the deviatoric force (1/rho_i) V_j (S_i L_i + S_j L_j)
+    # . grad_i W_ij has zero total torque because sum_j V_j L_i grad_i W_ij (x) (x_j - x_i) = I
+    # (fortran/sph_solid.f90); on the same anisotropic cube Eq. (2) leaves ~2e-4
+    paper = verification.momentum_budget(verification.random_cube())
+    b = verification.momentum_budget(_corrected(verification.random_cube()))
+    assert b["torque_rel"] < 1e-12 < 1e-6 < paper["torque_rel"]
+    assert b["force_rel"] < 1e-14
+    # exactness needs L_i M_i = I: with the correction off (L = I) the torque comes back
+    off = verification.random_cube()
+    off.numerics = dataclasses.replace(off.numerics, stress_force="corrected", bonet_lok=False)
+    assert verification.momentum_budget(off)["torque_rel"] > 1e-6
+
+
+def test_corrected_stress_force_exchanges_energy_exactly_for_any_density():
+    # sum m v.a + sum m du/dt = 0 with the heating S_i : (A_i L_i) / rho_i that comes out of the
+    # kernels' du, also where rho_i != rho_j (Eq. 2 and 3 leave ~2e-5 there)
+    paper = verification.momentum_budget(verification.random_cube())
+    for options in ({}, {"uniform_density": True}):
+        b = verification.momentum_budget(_corrected(verification.random_cube(**options)))
+        assert b["energy_rate_rel"] < 1e-12, options
+    assert paper["energy_rate_rel"] > 1e-8
+
+
+def test_corrected_stress_force_changes_only_the_deviatoric_part():
+    # without deviatoric stress both forms are Eq. (2)'s pressure and viscosity, to round-off;
+    # the stress rate and drho do not depend on the force at all
+    a = verification.random_cube(deviatoric=False)
+    b = _corrected(verification.random_cube(deviatoric=False))
+    sph.derivatives(a)
+    sph.derivatives(b)
+    for name in ("acc", "du"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.abs(x - y).max() <= 1e-13 * np.abs(x).max(), name
+    assert np.array_equal(a.drho, b.drho) and np.abs(a.ds - b.ds).max() <= 1e-14 * np.abs(a.ds).max()
+    # with stress, the force differs (the option took effect)
+    a, b = verification.random_cube(), _corrected(verification.random_cube())
+    sph.derivatives(a)
+    sph.derivatives(b)
+    assert np.abs(a.acc - b.acc).max() > 1e-3 * np.abs(a.acc).max()
+
+
+def _paper_reference():
+    import json
+    from pathlib import Path
+    path = Path(__file__).parent / "data" / "paper_derivatives.npz"
+    spec = importlib.util.spec_from_file_location("make_paper_reference",
+                                                  path.with_name("make_paper_reference.py"))
+    maker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maker)
+    with np.load(path) as data:
+        ref = {k: data[k] for k in data.files}
+    return json.loads(str(ref.pop("meta")))["build"], ref, maker
+
+
+def test_paper_stress_force_is_bit_for_bit_the_code_before_the_option():
+    # tests/data/paper_derivatives.npz: the default's derivatives as computed by the code before
+    # Numerics.stress_force existed (commit c05f921); the same build must reproduce them to the
+    # bit (bits depend on compiler, flags and, for -march=native, the CPU: elsewhere, skip)
+    build, ref, maker = _paper_reference()
+    if build != maker.build_signature():
+        pytest.skip(f"reference made by another build: {build}, this one {maker.build_signature()}")
+    got = maker.evaluate()
+    for name in (*maker.FIELDS, "gradv"):
+        assert np.array_equal(got[name], ref[name]), name
+
+
+def test_bad_stress_force_is_rejected():
+    with pytest.raises(ValueError, match=r"Numerics.stress_force = 'Corrected' must be one of "
+                                         r"'paper', 'corrected'"):
+        Numerics(stress_force="Corrected")
+    with pytest.raises(ValueError, match=r"Numerics.pair_precision = 'single' must be 'double'"):
+        Numerics(stress_force="corrected", pair_precision="single")
+
+
+def test_stress_force_at_its_default_leaves_ids_alone():
+    from pyexp import config
+    assert "stress_force" not in sph.identity_fields(Numerics())
+    assert sph.identity_fields(Numerics(stress_force="corrected"))["stress_force"] == "corrected"
+    # the default RunConfig's id from before the field existed (see tests/test_pair_precision.py)
+    before = dataclasses.replace(config.RunConfig(), numerics=Numerics(c_cfl=0.5))
+    assert config.run_id(before) == "ca22e24e01ad34c4"
+    corrected = dataclasses.replace(before, numerics=Numerics(c_cfl=0.5, stress_force="corrected"))
+    assert config.run_id(corrected) != "ca22e24e01ad34c4"
+    overridden = config.apply_overrides(before, {"numerics.stress_force": "corrected"})
+    assert overridden.numerics.stress_force == "corrected"
 
 
 def _pair(separation, closing_speed):
@@ -86,6 +182,13 @@ def test_rigid_rotation_has_no_strain_rate_with_bonet_lok():
     assert uncorrected["max_deviatoric_stress_pa"] > 100 * fig["max_deviatoric_stress_pa"]
 
 
+def test_rigid_rotation_has_no_strain_rate_with_the_corrected_stress_force():
+    fig = verification.rigid_rotation(stress_force="corrected")
+    assert fig["bonet_lok_fallbacks"] == 0
+    assert fig["max_strain_rate_over_omega"] < 1e-10
+    assert fig["max_deviatoric_stress_pa"] < fig["second_order_stress_scale_pa"]
+
+
 def test_jaumann_terms_rotate_a_stress_with_the_spin():
     # uniform S0 in a rigidly spinning body: Eq. (8) gives dS/dt = W S0 - S0 W exactly (no strain)
     state = lattice.sphere(3000, 10e3, numerics=verification.NO_GRAVITY, jitter=0.3, seed=2)
@@ -121,6 +224,12 @@ def test_bonet_lok_falls_back_for_isolated_and_degenerate_particles():
 
 def test_longitudinal_wave_speed_in_a_bar():
     fig = verification.elastic_wave_speed()
+    assert fig["distance_spacings"] > 8
+    assert abs(fig["relative_error"]) < 0.05
+
+
+def test_longitudinal_wave_speed_in_a_bar_with_the_corrected_stress_force():
+    fig = verification.elastic_wave_speed(stress_force="corrected")
     assert fig["distance_spacings"] > 8
     assert abs(fig["relative_error"]) < 0.05
 

@@ -42,7 +42,7 @@ __all__ = [
 
 
 def elastic_wave_speed(shape=(96, 24, 24), spacing=1000.0, amplitude=1.0, width=6.0,
-                       steps=20, core=3.0) -> dict:
+                       steps=20, core=3.0, stress_force="paper") -> dict:
     """A right-going longitudinal (uniaxial-strain) pulse in a basalt bar; its speed is compared
     with sqrt((K + 4/3 mu) / rho0), K = A of Tillotson.
 
@@ -53,10 +53,11 @@ def elastic_wave_speed(shape=(96, 24, 24), spacing=1000.0, amplitude=1.0, width=
     deviatoric stress of a pure right-going plane P wave (strain -v/c), so that it does not split.
     Its speed is the slope of the position of its peak along the bar's core (|y|, |z| < core
     spacings), which the release waves from the free sides reach only after ~ (half width - core)
-    / c, beyond the measured interval.
+    / c, beyond the measured interval. ``stress_force``: Numerics.stress_force.
     """
     material = basalt()
-    state = lattice.box(shape, spacing, material, numerics=NO_GRAVITY)
+    state = lattice.box(shape, spacing, material,
+                        numerics=replace(NO_GRAVITY, stress_force=stress_force))
     c_expected = material.longitudinal_wave_speed
     x0 = -0.25 * shape[0] * spacing
     vx = amplitude * np.exp(-(((state.x[:, 0] - x0) / (width * spacing)) ** 2))
@@ -93,17 +94,18 @@ def elastic_wave_speed(shape=(96, 24, 24), spacing=1000.0, amplitude=1.0, width=
             "wall_seconds": time.perf_counter() - t0}
 
 
-def rigid_rotation(n=4000, radius=10e3, omega=1e-4, steps=10, jitter=0.3, corrected=True) -> dict:
+def rigid_rotation(n=4000, radius=10e3, omega=1e-4, steps=10, jitter=0.3, corrected=True,
+                   stress_force="paper") -> dict:
     """A jittered-lattice sphere spinning rigidly (v = omega x r): with the Bonet-Lok correction
     the velocity gradient is exactly antisymmetric (no strain rate) and no deviatoric stress grows.
 
     ``corrected=False`` switches the correction off, so every particle uses the uncorrected SPH
-    gradient: the comparison the correction is judged by.
+    gradient: the comparison the correction is judged by. ``stress_force``: Numerics.stress_force.
     Returns the largest strain-rate component over omega at t = 0 and the largest |S| after
     ``steps`` steps, with 2 mu omega (omega t) t as the scale of stress a second-order error
     (particles flying on straight lines) would cause.
     """
-    numerics = replace(NO_GRAVITY, bonet_lok=corrected)
+    numerics = replace(NO_GRAVITY, bonet_lok=corrected, stress_force=stress_force)
     state = lattice.sphere(n, radius, numerics=numerics, jitter=jitter, seed=1)
     w = np.array([0.0, 0.0, omega])
     state.v[:] = np.cross(w, state.x)
@@ -178,12 +180,17 @@ def momentum_budget(state: ParticleState) -> dict:
 
 def _momentum_problem():
     full = momentum_budget(random_cube())
+    corrected = random_cube()
+    corrected.numerics = replace(corrected.numerics, stress_force="corrected")
+    corrected = momentum_budget(corrected)
     isotropic = momentum_budget(random_cube(deviatoric=False))
     uniform = momentum_budget(random_cube(uniform_density=True))
     return {"force_rel": full["force_rel"], "torque_rel_pressure_only": isotropic["torque_rel"],
             "torque_rel_with_deviatoric": full["torque_rel"],
             "energy_rate_rel_uniform_density": uniform["energy_rate_rel"],
-            "energy_rate_rel": full["energy_rate_rel"]}
+            "energy_rate_rel": full["energy_rate_rel"],
+            "torque_rel_stress_force_corrected": corrected["torque_rel"],
+            "energy_rate_rel_stress_force_corrected": corrected["energy_rate_rel"]}
 
 
 def soft_basalt(stiffness_factor: float = 0.01):
