@@ -164,7 +164,20 @@ class Numerics:
       identity (``bl_max_condition``; with ``bonet_lok=False`` everywhere). Pressure and
       artificial viscosity stay as in Eq. (2). It needs L_j of every neighbour, so the kernels
       run a second pass over the lists, and it has a double-precision loop only
-      (``pair_precision`` must be ``"double"``).
+      (``pair_precision`` must be ``"double"``). Measured (one thread, on a host shared with
+      another job): continuing the 75 m/s, 15 deg and 100 m/s, 10 deg remnants of the atlas
+      (2000 particles, t = 1e5 s) for 2000 steps, |Delta L| / |L| per 1e4 s fell from 0.025 and
+      0.026 to 0.0017 (0.0008 with gravity every step: the rest is the tree's and the
+      integrator's); b/a and c/a moved by < 3e-5 either way. The 200 m/s, 15 deg collision of
+      2000 particles to 2e4 s lost 2.9 % of its |L| with "paper" and 0.09 % with "corrected",
+      and ended at M_lr / M_target, b/a, c/a = 1.908, 0.243, 0.180 against 1.890, 0.226,
+      0.152. Cost: the derivatives 1.5-2.3 times "paper" (2000-50000 particles), a step ~1.4
+      times. Stability: L_i reaches eigenvalues 2-3 in the outer shell of a body, where the
+      force now carries it too (S_j L_j), and the breathing elastic sphere (no strength limit,
+      no damage) stays stable only up to c_cfl ~ 0.5 (12 periods, 2000 and 8000 particles;
+      0.70 for "paper"): the default 0.55 grows a surface mode there, so elastic problems need
+      c_cfl <= 0.45 with it. (The collision above, with yield and damage, ran at 0.55 and its
+      energy error was 0.07 % of the impact energy against 0.8 % with "paper".)
     """
 
     alpha_vis: float = 1.0

@@ -234,6 +234,16 @@ def test_longitudinal_wave_speed_in_a_bar_with_the_corrected_stress_force():
     assert abs(fig["relative_error"]) < 0.05
 
 
+def test_corrected_stress_force_is_stable_in_elastic_oscillation_below_its_courant_limit():
+    # The corrected force carries L_j (eigenvalues 2-3 in the outer shell) into the force, and
+    # the breathing sphere is stable with it only up to c_cfl ~ 0.5 (the default 0.55 grows a
+    # surface mode within 12 periods; pyexp.sph.Numerics, stress_force): at 0.45 it holds
+    numerics = dataclasses.replace(verification.NO_GRAVITY, stress_force="corrected", c_cfl=0.45)
+    fig = verification.energy_oscillation(periods=12.0, numerics=numerics)
+    assert fig["min_over_max_kinetic"] < 0.1
+    assert fig["max_energy_error_over_max_kinetic"] < 0.03
+
+
 def test_total_energy_conserved_in_elastic_oscillation():
     fig = verification.energy_oscillation(periods=2.0)
     assert fig["min_over_max_kinetic"] < 0.1            # it really oscillated
