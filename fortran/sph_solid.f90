@@ -58,6 +58,9 @@
 !> It needs L_j of every neighbour, so it runs two passes over the lists: the first stores L_i
 !> and T_i of all particles (rec_c), the second sums the pairs (pair_sums_corrected). It has a
 !> double-precision loop only (with it the single one is not used; pyexp.sph refuses the pair).
+!> L_i, with eigenvalues up to 2-3 in a body's outer shell, now enters the force as well as the
+!> strain rate: the breathing elastic sphere is stable with it only up to a Courant number of
+!> ~0.5 (0.70 with "paper"; measured in pyexp.sph.Numerics' docstring).
 module sph_solid
   use kinds, only: sp, dp, i4, i8
   use errors, only: err_none, err_allocation
