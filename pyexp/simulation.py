@@ -356,10 +356,29 @@ def _run_in(rd, config, cat, threads, progress, max_wall_seconds, allow_code_cha
 KERNEL_FORCE_PEAK_COMPRESSION = math.sqrt(2.0)
 
 
+#: the largest Courant number (``numerics.c_cfl``, with the P-wave speed) at which the stress
+#: force "corrected" was stable in the breathing elastic sphere (12 periods at 2000 and 8000
+#: particles: stable at 0.45, a growing surface mode from ~0.5; "paper" holds to 0.70;
+#: pyexp.sph.Numerics, tests/test_sph.py)
+CORRECTED_STRESS_MAX_CFL = 0.45
+
+
 def numerical_warnings(config: RunConfig) -> list:
     """What of ``config`` the numerics are known not to handle well (the run still runs): a
     contact shock (``eos.impact_shock``, planar, an upper bound) that compresses either body
-    beyond KERNEL_FORCE_PEAK_COMPRESSION / h_factor."""
+    beyond KERNEL_FORCE_PEAK_COMPRESSION / h_factor, and the stress force "corrected" at a
+    Courant number above CORRECTED_STRESS_MAX_CFL."""
+    num = config.numerics
+    warnings = []
+    if num.stress_force == "corrected" and num.c_cfl > CORRECTED_STRESS_MAX_CFL:
+        warnings.append(f"numerics.stress_force = 'corrected' at numerics.c_cfl = {num.c_cfl:g}: "
+                        f"it was stable in elastic oscillation only up to {CORRECTED_STRESS_MAX_CFL:g} "
+                        "(a surface mode grows beyond ~0.5); numerics.c_cfl <= "
+                        f"{CORRECTED_STRESS_MAX_CFL:g} keeps it inside")
+    return warnings + _shock_warnings(config)
+
+
+def _shock_warnings(config: RunConfig) -> list:
     from .eos import impact_shock  # noqa: PLC0415
 
     target, impactor = bodies(config)

@@ -121,3 +121,8 @@ def test_the_piston_leaks_where_the_kernel_force_peaks_and_a_smaller_h_stops_it(
         "impact.v_imp": v, "numerics.h_factor": h})) for v, h in ((5000, 1.0), (3000, 1.0), (5000, 0.7))]
     assert [bool(w) for w in warned] == [True, False, False]
     assert "numerics.h_factor <= 0.92" in warned[0][0]
+    # the corrected stress force beyond its measured Courant limit warns, inside it not
+    corrected = [simulation.numerical_warnings(cfg.apply_overrides(cfg.RunConfig(), {
+        "numerics.stress_force": "corrected", "numerics.c_cfl": c})) for c in (0.55, 0.45)]
+    assert len(corrected[0]) == 1 and "numerics.c_cfl <= 0.45" in corrected[0][0]
+    assert corrected[1] == []
