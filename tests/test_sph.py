@@ -104,7 +104,8 @@ def test_paper_stress_force_is_bit_for_bit_the_code_before_the_option():
     # bit (bits depend on compiler, flags and, for -march=native, the CPU: elsewhere, skip)
     build, ref, maker = _paper_reference()
     if build != maker.build_signature():
-        pytest.skip(f"reference made by another build: {build}, this one {maker.build_signature()}")
+        pytest.skip(f"requires the build that made the reference ({build}); this one is "
+                    f"{maker.build_signature()}")
     got = maker.evaluate()
     for name in (*maker.FIELDS, "gradv"):
         assert np.array_equal(got[name], ref[name]), name
