@@ -134,13 +134,15 @@ contains
   !> "single"), 0 for double (the default).
   !> stress_corrected: 1 for the angular-momentum-conserving stress force of sph_solid
   !> (Numerics.stress_force "corrected"), 0 for Eq. (2) as the paper writes it (the default).
+  !> cfl_interacting: 1 to leave particles without neighbours out of the time step (see
+  !> integrator; Numerics.cfl_particles "interacting"), 0 to count all (the default).
   subroutine set_numerics(alpha_vis, beta_vis, eps_vis, bl_max_condition, c_cfl, dt_max, skin, &
-                          cfl_longitudinal, pair_single, stress_corrected)
+                          cfl_longitudinal, pair_single, stress_corrected, cfl_interacting)
     real(dp), intent(in) :: alpha_vis, beta_vis, eps_vis, bl_max_condition, c_cfl, dt_max, skin
-    integer(i4), intent(in) :: cfl_longitudinal, pair_single, stress_corrected
+    integer(i4), intent(in) :: cfl_longitudinal, pair_single, stress_corrected, cfl_interacting
     call sph_set_parameters(alpha_vis, beta_vis, eps_vis, bl_max_condition, pair_single /= 0, &
                             stress_corrected /= 0)
-    call integrator_set_parameters(c_cfl, dt_max, skin, cfl_longitudinal /= 0)
+    call integrator_set_parameters(c_cfl, dt_max, skin, cfl_longitudinal /= 0, cfl_interacting /= 0)
   end subroutine set_numerics
 
   subroutine eos(n, rho, u, mat, p, cs)

@@ -33,6 +33,19 @@
 !>   cfl_longitudinal = .true. (default): c_i = sqrt(c_s,i^2 + 4/3 mu_i / rho_i), the P-wave speed of
 !>       the elastic solid (4.6 km/s for basalt), its fastest signal;
 !>   cfl_longitudinal = .false.: c_i = c_s,i, the bulk sound speed, as Eq. (A.3) is written.
+!> Which particles enter the minimum is a runtime choice too (Numerics.cfl_particles):
+!>   cfl_interacting_only = .false. (default): all of them, as Eq. (A.3) is written;
+!>   cfl_interacting_only = .true.: only those with a non-empty Verlet list. A particle with an
+!>       empty list has no neighbour within r_support (the lists are valid at the current
+!>       positions), so no pair term acts on it or through it: it moves under gravity alone and
+!>       its density, energy and stress are frozen, so its signal speed limits nothing. Such a
+!>       fragment of one particle keeps the density it had when it flew off (the continuity
+!>       equation), and since c_i grows as rho_i^(-1/2), one escaped particle at rho = 45 kg/m^3
+!>       set the step of a 1e5-particle collision to 0.09 s, where its remnant allowed 0.24 s.
+!>       What is not covered: a particle that comes within r_support of another during the step
+!>       whose dt left it out; its first pair terms are at the kernel's edge (W(3h) / W(0) =
+!>       e^-9), and from the next step on it is counted. If no particle has a neighbour (or the
+!>       lists are not built), all particles are counted.
 !> Why: this scheme takes each step's derivatives at the predicted state (one evaluation per
 !> step), and for the velocity and stress of a solid, coupled through the integrated S and rho,
 !> that amplifies an undamped oscillation of frequency omega by |lambda|^2 = 1 + (omega dt)^4 / 2
@@ -45,7 +58,7 @@ module integrator
   use errors, only: err_none, err_allocation
   use timers, only: timer_now, timer_add, t_neighbours, t_damage, t_plasticity, t_integration
   use kernel, only: kernel_support
-  use neighbours, only: nbr_update
+  use neighbours, only: nbr_update, nbr_start, nbr_rank
   use sph_solid, only: sph_derivatives, sph_pressures
   use eos_tillotson, only: eos_shear_modulus
   use gravity_tree, only: gravity_tree_accelerations
@@ -61,6 +74,7 @@ module integrator
   real(dp), save :: dt_max = 0.0_dp
   real(dp), save :: skin_factor = 0.25_dp       ! Verlet skin in units of h
   logical, save :: cfl_longitudinal = .true.
+  logical, save :: cfl_interacting_only = .false.   ! Numerics.cfl_particles == "interacting"
   logical, save :: gravity_on = .false.
   real(dp), save :: external_acceleration(3) = 0.0_dp
   logical, allocatable, save :: fixed(:)      ! empty: no fixed particles
@@ -73,11 +87,12 @@ module integrator
 
 contains
 
-  subroutine integrator_set_parameters(cfl, max_dt, skin, longitudinal)
+  subroutine integrator_set_parameters(cfl, max_dt, skin, longitudinal, interacting_only)
     real(dp), intent(in) :: cfl, max_dt, skin
-    logical, intent(in) :: longitudinal
+    logical, intent(in) :: longitudinal, interacting_only
     c_cfl = cfl
     cfl_longitudinal = longitudinal
+    cfl_interacting_only = interacting_only
     dt_max = max_dt
     skin_factor = skin
   end subroutine integrator_set_parameters
@@ -163,21 +178,49 @@ contains
     real(dp), intent(in) :: cs(n), rho(n), h, t, t_stop
     integer(i4), intent(in) :: mat(n)
     real(dp) :: c2max
-    integer(i4) :: i
-    if (cfl_longitudinal) then
-      c2max = 0.0_dp
-      !$omp parallel do default(none) shared(n, cs, rho, mat) reduction(max:c2max) schedule(static)
-      do i = 1, n
-        c2max = max(c2max, cs(i) * cs(i) + 4.0_dp / 3.0_dp * eos_shear_modulus(mat(i)) / rho(i))
-      end do
-      !$omp end parallel do
-      dt = c_cfl * h / sqrt(c2max)                  ! Eq. (A.3), P-wave speed
-    else
-      dt = c_cfl * h / maxval(cs)                   ! Eq. (A.3) as written
-    end if
+    logical :: counted_only
+    counted_only = .false.
+    if (cfl_interacting_only) counted_only = lists_cover(n)
+    c2max = max_signal_speed2(n, cs, rho, mat, counted_only)
+    if (counted_only .and. .not. (c2max > 0.0_dp)) &
+      c2max = max_signal_speed2(n, cs, rho, mat, .false.)   ! no particle has a neighbour
+    dt = c_cfl * h / sqrt(c2max)                            ! Eq. (A.3)
     if (dt_max > 0.0_dp) dt = min(dt, dt_max)
     if (t + dt > t_stop) dt = t_stop - t
   end function integrator_time_step
+
+  !> The lists are built for these n particles (and hold at least one entry).
+  logical function lists_cover(n)
+    integer(i4), intent(in) :: n
+    lists_cover = .false.
+    if (.not. (allocated(nbr_start) .and. allocated(nbr_rank))) return
+    if (size(nbr_start) /= n + 1 .or. size(nbr_rank) /= n) return
+    lists_cover = nbr_start(n + 1) > 1
+  end function lists_cover
+
+  !> max_i c_i^2 over all particles, or (interacting_only) over those with a non-empty list;
+  !> c_i as chosen by cfl_longitudinal.
+  real(dp) function max_signal_speed2(n, cs, rho, mat, interacting_only) result(c2max)
+    integer(i4), intent(in) :: n
+    real(dp), intent(in) :: cs(n), rho(n)
+    integer(i4), intent(in) :: mat(n)
+    logical, intent(in) :: interacting_only
+    real(dp) :: c2
+    integer(i4) :: i, p
+    c2max = 0.0_dp
+    !$omp parallel do default(none) shared(n, cs, rho, mat, interacting_only, cfl_longitudinal, &
+    !$omp   nbr_start, nbr_rank) private(c2, p) reduction(max:c2max) schedule(static)
+    do i = 1, n
+      if (interacting_only) then
+        p = nbr_rank(i)
+        if (nbr_start(p + 1) == nbr_start(p)) cycle
+      end if
+      c2 = cs(i) * cs(i)
+      if (cfl_longitudinal) c2 = c2 + 4.0_dp / 3.0_dp * eos_shear_modulus(mat(i)) / rho(i)
+      c2max = max(c2max, c2)
+    end do
+    !$omp end parallel do
+  end function max_signal_speed2
 
   !> Neighbour update plus derivatives at the current state, including d(D^(1/3))/dt (ddmg3)
   !> and the damage bound of the active flaws (module damage).

@@ -560,7 +560,6 @@ SETUP_REVISION = 2
 def run_id(config: RunConfig) -> str:
     """Hash of the resolved physical configuration and ``SETUP_REVISION`` (16 hex digits)."""
     tables = resolved_tables(config)
-    # pair_precision at its default is left out, so that the ids of earlier runs stay
     target, impactor = bodies(config)
     # two equal non-spinning bodies with derived flaw seeds (all runs before [target] and
     # [impactor] existed) are identified by [impact] alone, with the target's resolved values

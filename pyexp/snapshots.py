@@ -387,6 +387,7 @@ def _write_hydro_scheme(f, state: ParticleState) -> None:
     g["Bonet-Lok maximal condition number"] = _f(num.bl_max_condition)
     g["CFL parameter"] = _f(num.c_cfl)
     g["CFL signal speed"] = _s(num.cfl_speed)
+    g["CFL particles"] = _s(num.cfl_particles)
     g["Volume log(max(delta h))"] = _f(0.0)
     g["Volume max change time-step"] = _f(1.0)
     g["Max ghost iterations"] = _i(0)

@@ -36,6 +36,9 @@ PHASES = ("neighbours", "sph_setup", "sph_pairs", "damage", "plasticity", "integ
 #: the values of Numerics.stress_force (the default first)
 STRESS_FORCES = ("paper", "corrected")
 
+#: the values of Numerics.cfl_particles (the default first)
+CFL_PARTICLES = ("all", "interacting")
+
 #: the statistics arrays of api.f90's derivatives, advance and gravity, by position
 DERIVATIVE_STATS = ("bonet_lok_fallbacks", "pairs", "rebuilt")
 ADVANCE_STATS = ("steps", "rebuilds", "bonet_lok_fallbacks", "pairs", "gravity_evaluations")
@@ -97,6 +100,16 @@ class Numerics:
       breaks at C_L ~ 0.70 (breathing basalt sphere, 8000 particles; ~0.71 at 2000). 0.55 keeps
       21 % below it; the three-collision outcome check is in docs/performance.md ("The time
       step"; ``pyexp.verification.cfl_stability_study``, ``pyexp verify --only cfl_margin``).
+    - ``cfl_particles``: which particles enter the minimum of Eq. (A.3). ``"all"`` (default): every
+      particle, as the paper writes it. ``"interacting"`` (opt-in): those with at least one
+      neighbour in their Verlet list (``fortran/integrator.f90``). A particle without one feels
+      gravity alone, its density, energy and stress are frozen, and so its signal speed limits
+      nothing; but a particle that flies off keeps the density it left with (the continuity
+      equation), and c_L grows as rho^(-1/2): in the 200 m/s, 15 deg collision of 1e5
+      particles, one escaped particle at rho = 45 kg/m^3 held the step at 0.092 s from 9.3e3 s
+      on, where the particles with neighbours allowed 0.24 s. A particle that comes within the
+      kernel's support during a step whose dt left it out is counted from the next step on.
+      If no particle has a neighbour, all are counted.
     - ``dt_max``: upper bound of the time step in s (0 = none).
     - ``kernel_support``: truncation radius of the Gaussian kernel in units of h (3, DESIGN.md).
     - ``skin``: Verlet-list skin in units of h; lists are rebuilt once the two largest
@@ -185,6 +198,7 @@ class Numerics:
     eps_vis: float = 0.01
     c_cfl: float = 0.55
     cfl_speed: str = "longitudinal"
+    cfl_particles: str = "all"
     dt_max: float = 0.0
     kernel_support: float = 3.0
     skin: float = 0.25
@@ -208,6 +222,9 @@ class Numerics:
     def __post_init__(self):
         if self.cfl_speed not in ("longitudinal", "bulk"):
             raise ValueError(f"Numerics.cfl_speed = {self.cfl_speed!r} must be 'longitudinal' or 'bulk'")
+        if self.cfl_particles not in CFL_PARTICLES:
+            raise ValueError(f"Numerics.cfl_particles = {self.cfl_particles!r} must be one of "
+                             + ", ".join(repr(s) for s in CFL_PARTICLES))
         if self.pair_precision not in ("double", "single"):
             raise ValueError(f"Numerics.pair_precision = {self.pair_precision!r} must be 'double' or "
                              "'single'")
@@ -255,15 +272,20 @@ class Numerics:
                              "(the condition number of the identity)")
 
 
+#: Numerics fields added after run ids existed, with the default that leaves them out of the ids
+LATER_FIELD_DEFAULTS = {"pair_precision": "double", "stress_force": STRESS_FORCES[0],
+                        "cfl_particles": CFL_PARTICLES[0]}
+
+
 def identity_fields(numerics: Numerics) -> dict:
     """The fields of ``numerics`` that identify what is computed (run ids, cache keys): all of
-    them, less ``pair_precision`` at its default "double" and ``stress_force`` at its default
-    "paper", so that the ids and keys made before those fields existed stay what they were."""
+    them, less those added later (``pair_precision``, ``stress_force``, ``cfl_particles``) when
+    at their defaults, so that the ids and keys made before those fields existed stay what they
+    were."""
     out = asdict(numerics)
-    if out.get("pair_precision") == "double":
-        del out["pair_precision"]
-    if out.get("stress_force") == "paper":
-        del out["stress_force"]
+    for name, default in LATER_FIELD_DEFAULTS.items():
+        if out.get(name) == default:
+            del out[name]
     return out
 
 
@@ -357,7 +379,8 @@ def configure(numerics: Numerics, materials) -> None:
                    numerics.c_cfl, numerics.dt_max, numerics.skin,
                    int(numerics.cfl_speed == "longitudinal"),
                    int(numerics.pair_precision == "single"),
-                   int(numerics.stress_force == "corrected"))
+                   int(numerics.stress_force == "corrected"),
+                   int(numerics.cfl_particles == "interacting"))
     k.set_gravity(int(bool(numerics.self_gravity)), numerics.gravity_theta,
                   int(numerics.gravity_leaf_size), int(numerics.gravity_every),
                   int(numerics.gravity_max_every), numerics.gravity_eta)
