@@ -22,9 +22,12 @@
 #              in all (over every call: it survives kills and sessions). `pyexp atlas status`
 #              prints what is still to run and its cost from the runs done.
 #   full       the 200 m/s, 15 deg collision with 1e5 particles to 1e5 s, late phase,
-#              snapshots at the times of the study's Fig. 2. Measured: 3-5 steps/s on one
-#              shared thread at dt ~ 0.24 s before the late phase: ~15 h on one thread
-#              (FULL_THREADS=1 beside one grid worker, as it was run), less on two
+#              snapshots at the times of the study's Fig. 2, and the time step over the
+#              particles with neighbours (numerics.cfl_particles=interacting: with the paper's
+#              rule, one escaped particle at its frozen density of 45 kg/m^3 held dt at 0.09 s
+#              from 9.3e3 s on; docs/performance.md). Measured: 3-5 steps/s on one shared
+#              thread at dt ~ 0.24 s: ~25 h on one thread (FULL_THREADS=1 beside one grid
+#              worker, as it was run), less on two
 #   products   tables and figures from the catalogue (minutes)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -68,12 +71,14 @@ for step in $STEPS; do
     full)
       pyexp run --v-imp 200 --theta 15 --n 100000 "${SCHEME[@]}" \
         --set output.snapshot_times=[0,2000,6000,20000,30000,50000] \
+        --set numerics.cfl_particles=interacting \
         --workspace "$WS" --threads "$FULL_THREADS" --quiet "${RESUME[@]}"
       # the study's Fig. 2: the particles on the orbital plane at those times (and at 1e5 s),
       # on one scale, +-300 km about the centre of mass (the bodies start 200 km apart; the
       # elongated remnant is ~300 km long; escaping debris leaves the frame)
       rid=$(pyexp catalog --workspace "$WS" query \
-            "SELECT run_id FROM runs WHERE n_requested = 100000 AND v_imp = 200 AND theta_imp = 15" \
+            "SELECT run_id FROM runs WHERE n_requested = 100000 AND v_imp = 200 AND theta_imp = 15
+             ORDER BY created_at" \
             | tail -n 1 | tr -d ' ')
       pyexp plot sequence --workspace "$WS" --run "$rid" --color damage --axis z --extent 300 \
         --out "$here/fig2_200_15_n100000.png" ;;
