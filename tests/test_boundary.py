@@ -1,5 +1,6 @@
 """The Python/Fortran boundary: threads, no hidden copies, thread-count independence."""
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -66,9 +67,14 @@ def test_copy_reporting_is_active(capfd):
     assert "copied" in captured.err.lower()
 
 
-def test_results_independent_of_thread_count(restore_threads):
+@pytest.mark.parametrize("options", [{}, {"stress_force": "corrected"},
+                                     {"cfl_particles": "interacting"}], ids=str)
+def test_results_independent_of_thread_count(restore_threads, options):
+    # each particle's sums are its own, in list order, so two threads give the bits of one; the
+    # opt-in stress force (a second pass over the lists) and time-step rule included
     state = lattice.two_spheres_in_contact(4000, radius=5e3)
     state.v[:] = np.random.default_rng(7).normal(0, 5, state.v.shape)
+    state.numerics = dataclasses.replace(state.numerics, **options)
     a, b = state.copy(), state.copy()
     sph.set_threads(1)
     sph.advance(a, 5)
