@@ -35,10 +35,12 @@
 !>   cfl_longitudinal = .false.: c_i = c_s,i, the bulk sound speed, as Eq. (A.3) is written.
 !> Which particles enter the minimum is a runtime choice too (Numerics.cfl_particles):
 !>   cfl_interacting_only = .false. (default): all of them, as Eq. (A.3) is written;
-!>   cfl_interacting_only = .true.: only those with a non-empty Verlet list. A particle with an
-!>       empty list has no neighbour within r_support (the lists are valid at the current
-!>       positions), so no pair term acts on it or through it: it moves under gravity alone and
-!>       its density, energy and stress are frozen, so its signal speed limits nothing. Such a
+!>   cfl_interacting_only = .true.: only those with another particle within r_support now
+!>       (found in its Verlet list, which the step first makes valid at the current positions:
+!>       so the choice depends on the positions alone, not on when the lists were built, and a
+!>       restart takes the same steps). A particle without one has no pair term acting on it or
+!>       through it: it moves under gravity alone and its density, energy and stress are
+!>       frozen, so its signal speed limits nothing. Such a
 !>       fragment of one particle keeps the density it had when it flew off (the continuity
 !>       equation), and since c_i grows as rho_i^(-1/2), one escaped particle at rho = 45 kg/m^3
 !>       set the step of a 1e5-particle collision to 0.09 s, where its remnant allowed 0.24 s.
@@ -58,7 +60,7 @@ module integrator
   use errors, only: err_none, err_allocation
   use timers, only: timer_now, timer_add, t_neighbours, t_damage, t_plasticity, t_integration
   use kernel, only: kernel_support
-  use neighbours, only: nbr_update, nbr_start, nbr_rank
+  use neighbours, only: nbr_update, nbr_start, nbr_list, nbr_order, nbr_rank
   use sph_solid, only: sph_derivatives, sph_pressures
   use eos_tillotson, only: eos_shear_modulus
   use gravity_tree, only: gravity_tree_accelerations
@@ -173,17 +175,18 @@ contains
     end if
   end function interval
 
-  real(dp) function integrator_time_step(n, cs, rho, mat, h, t, t_stop) result(dt)
+  !> x: positions, used with cfl_interacting_only (the lists must be valid at them).
+  real(dp) function integrator_time_step(n, x, cs, rho, mat, h, t, t_stop) result(dt)
     integer(i4), intent(in) :: n
-    real(dp), intent(in) :: cs(n), rho(n), h, t, t_stop
+    real(dp), intent(in) :: x(3, n), cs(n), rho(n), h, t, t_stop
     integer(i4), intent(in) :: mat(n)
     real(dp) :: c2max
     logical :: counted_only
     counted_only = .false.
     if (cfl_interacting_only) counted_only = lists_cover(n)
-    c2max = max_signal_speed2(n, cs, rho, mat, counted_only)
+    c2max = max_signal_speed2(n, x, cs, rho, mat, h, counted_only)
     if (counted_only .and. .not. (c2max > 0.0_dp)) &
-      c2max = max_signal_speed2(n, cs, rho, mat, .false.)   ! no particle has a neighbour
+      c2max = max_signal_speed2(n, x, cs, rho, mat, h, .false.)   ! no particle has a neighbour
     dt = c_cfl * h / sqrt(c2max)                            ! Eq. (A.3)
     if (dt_max > 0.0_dp) dt = min(dt, dt_max)
     if (t + dt > t_stop) dt = t_stop - t
@@ -198,29 +201,46 @@ contains
     lists_cover = nbr_start(n + 1) > 1
   end function lists_cover
 
-  !> max_i c_i^2 over all particles, or (interacting_only) over those with a non-empty list;
-  !> c_i as chosen by cfl_longitudinal.
-  real(dp) function max_signal_speed2(n, cs, rho, mat, interacting_only) result(c2max)
+  !> max_i c_i^2 over all particles, or (interacting_only) over those with another particle
+  !> closer than r_support; c_i as chosen by cfl_longitudinal.
+  real(dp) function max_signal_speed2(n, x, cs, rho, mat, h, interacting_only) result(c2max)
     integer(i4), intent(in) :: n
-    real(dp), intent(in) :: cs(n), rho(n)
+    real(dp), intent(in) :: x(3, n), cs(n), rho(n), h
     integer(i4), intent(in) :: mat(n)
     logical, intent(in) :: interacting_only
-    real(dp) :: c2
-    integer(i4) :: i, p
+    real(dp) :: c2, r2_support
+    integer(i4) :: i
     c2max = 0.0_dp
-    !$omp parallel do default(none) shared(n, cs, rho, mat, interacting_only, cfl_longitudinal, &
-    !$omp   nbr_start, nbr_rank) private(c2, p) reduction(max:c2max) schedule(static)
+    r2_support = (kernel_support() * h)**2
+    !$omp parallel do default(none) shared(n, x, cs, rho, mat, interacting_only, r2_support, &
+    !$omp   cfl_longitudinal) private(c2) reduction(max:c2max) schedule(static)
     do i = 1, n
-      if (interacting_only) then
-        p = nbr_rank(i)
-        if (nbr_start(p + 1) == nbr_start(p)) cycle
-      end if
       c2 = cs(i) * cs(i)
       if (cfl_longitudinal) c2 = c2 + 4.0_dp / 3.0_dp * eos_shear_modulus(mat(i)) / rho(i)
+      ! c2max here is this thread's running maximum: only a particle that would raise it needs
+      ! the neighbour search (a few per thread), and the maximum comes out the same
+      if (interacting_only .and. c2 > c2max) then
+        if (.not. has_neighbour(n, x, i, r2_support)) cycle
+      end if
       c2max = max(c2max, c2)
     end do
     !$omp end parallel do
   end function max_signal_speed2
+
+  !> Another particle lies closer to particle i than sqrt(r2) (searched in i's Verlet list,
+  !> valid at x; a particle inside a body finds one among its first entries).
+  logical function has_neighbour(n, x, i, r2)
+    integer(i4), intent(in) :: n, i
+    real(dp), intent(in) :: x(3, n), r2
+    integer(i4) :: p, jj, j
+    has_neighbour = .true.
+    p = nbr_rank(i)
+    do jj = nbr_start(p), nbr_start(p + 1) - 1
+      j = nbr_order(nbr_list(jj))
+      if (sum((x(:, j) - x(:, i))**2) < r2) return
+    end do
+    has_neighbour = .false.
+  end function has_neighbour
 
   !> Neighbour update plus derivatives at the current state, including d(D^(1/3))/dt (ddmg3)
   !> and the damage bound of the active flaws (module damage).
@@ -295,7 +315,12 @@ contains
     if (ierr /= err_none) return
     do step = 1, max_steps
       if (t >= t_stop) exit
-      dt = integrator_time_step(n, cs, rho, mat, h, t, huge(1.0_dp))
+      if (cfl_interacting_only) then      ! lists valid here, whatever ran since the last step
+        call nbr_update(n, x, kernel_support() * h, skin_factor * h, rebuilt, ierr)
+        if (ierr /= err_none) exit
+        if (rebuilt) n_rebuilds = n_rebuilds + 1
+      end if
+      dt = integrator_time_step(n, x, cs, rho, mat, h, t, huge(1.0_dp))
       if (.not. (dt > 0.0_dp)) exit
       last = t + dt >= t_stop
       if (last) dt = t_stop - t

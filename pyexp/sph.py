@@ -101,8 +101,9 @@ class Numerics:
       21 % below it; the three-collision outcome check is in docs/performance.md ("The time
       step"; ``pyexp.verification.cfl_stability_study``, ``pyexp verify --only cfl_margin``).
     - ``cfl_particles``: which particles enter the minimum of Eq. (A.3). ``"all"`` (default): every
-      particle, as the paper writes it. ``"interacting"`` (opt-in): those with at least one
-      neighbour in their Verlet list (``fortran/integrator.f90``). A particle without one feels
+      particle, as the paper writes it. ``"interacting"`` (opt-in): those with another particle
+      within the kernel's support now (``fortran/integrator.f90``; found in the Verlet lists,
+      made valid at each step's start, so restarts take the same steps). A particle without one feels
       gravity alone, its density, energy and stress are frozen, and so its signal speed limits
       nothing; but a particle that flies off keeps the density it left with (the continuity
       equation), and c_L grows as rho^(-1/2): in the 200 m/s, 15 deg collision of 1e5

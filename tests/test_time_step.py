@@ -51,9 +51,10 @@ def _has_neighbour(x, r):
 
 
 NUMERICS = Numerics(self_gravity=False, fracture=False, plasticity=False)
-#: an escaped particle (alone, at the density it left with) and a pair of expanded particles
-FAR_X = [[1e5, 0, 0], [-1e5, 0, 0], [-1e5 + 2 * H, 0, 0]]
-FAR_RHO = np.array([45.0, 300.0, 300.0])
+#: an escaped particle (alone, at the density it left with), a pair of expanded particles, and
+#: one at 3.1 h from the cube's corner: in its Verlet list (3.25 h), beyond the support (3 h)
+FAR_X = [[1e5, 0, 0], [-1e5, 0, 0], [-1e5 + 2 * H, 0, 0], [-3.1 * H, 0, 0]]
+FAR_RHO = np.array([45.0, 300.0, 300.0, 40.0])
 
 
 @pytest.mark.parametrize("cfl_particles", ["all", "interacting"])
@@ -63,9 +64,9 @@ def test_time_step_is_eq_a3_over_the_particles_that_count(cfl_particles):
     dt, cs = _first_dt(state)
     if cfl_particles == "all":
         counted = np.ones(state.n, dtype=bool)
-    else:   # within the Verlet list radius (support + skin) h of another particle
-        counted = _has_neighbour(state.x, (numerics.kernel_support + numerics.skin) * H)
-        assert counted.sum() == state.n - 1      # the escaped particle is the one left out
+    else:   # within the kernel's support of another particle
+        counted = _has_neighbour(state.x, numerics.kernel_support * H)
+        assert counted.sum() == state.n - 2      # the escaped one and the one at 3.1 h left out
     expected = _brute_force_dt(state, cs, numerics, counted)
     assert dt == pytest.approx(expected, rel=1e-14)
 
@@ -77,12 +78,29 @@ def test_interacting_steps_are_set_by_the_expanded_pair_not_the_lone_particle():
     for rule in ("all", "interacting"):
         numerics = dataclasses.replace(NUMERICS, cfl_particles=rule)
         dts[rule], cs = _first_dt(_state(FAR_X, FAR_RHO, numerics))
-    assert dts["interacting"] / dts["all"] == pytest.approx(np.sqrt(300.0 / 45.0), rel=1e-3)
+    assert dts["interacting"] / dts["all"] == pytest.approx(np.sqrt(300.0 / 40.0), rel=1e-3)
     numerics = dataclasses.replace(NUMERICS, cfl_particles="interacting")
     no_pair, cs = _first_dt(_state(FAR_X[:1], FAR_RHO[:1], numerics))
     bulk = _state([], np.zeros(0), NUMERICS)
     bulk_dt, _ = _first_dt(bulk)
     assert no_pair == bulk_dt        # without the pair the cube alone sets it, bit for bit
+
+
+def test_interacting_steps_do_not_depend_on_what_ran_in_between():
+    # the rule reads the Verlet lists: they must be made valid for this state at every step,
+    # whatever built them last (a restart, another state of the same size), or the steps differ
+    numerics = dataclasses.replace(NUMERICS, cfl_particles="interacting")
+    far_x, far_rho = FAR_X[:3], FAR_RHO[:3]     # the lone particle is the one that would set dt
+    straight = _state(far_x, far_rho, numerics)
+    sph.advance(straight, 6)
+    split = _state(far_x, far_rho, numerics)
+    sph.advance(split, 3)
+    other = _state(np.array(far_x) * [1e-3, 1, 1], far_rho, numerics)   # all near the cube
+    sph.advance(other, 1)
+    sph.advance(split, 3)
+    assert split.t == straight.t
+    for name in ("x", "v", "rho", "u", "s"):
+        assert np.array_equal(getattr(split, name), getattr(straight, name)), name
 
 
 def test_interacting_counts_every_particle_when_none_has_a_neighbour():
