@@ -181,13 +181,26 @@ contains
     real(dp), intent(in) :: x(3, n), cs(n), rho(n), h, t, t_stop
     integer(i4), intent(in) :: mat(n)
     real(dp) :: c2max
-    logical :: counted_only
-    counted_only = .false.
-    if (cfl_interacting_only) counted_only = lists_cover(n)
-    c2max = max_signal_speed2(n, x, cs, rho, mat, h, counted_only)
-    if (counted_only .and. .not. (c2max > 0.0_dp)) &
-      c2max = max_signal_speed2(n, x, cs, rho, mat, h, .false.)   ! no particle has a neighbour
-    dt = c_cfl * h / sqrt(c2max)                            ! Eq. (A.3)
+    integer(i4) :: i
+    dt = 0.0_dp
+    if (cfl_interacting_only) then
+      if (lists_cover(n)) dt = interacting_time_step(n, x, cs, rho, mat, h)
+    end if
+    if (.not. (dt > 0.0_dp)) then   ! all particles (also when none has a neighbour)
+      ! this block is the rule of the paper as it was before cfl_particles existed, written
+      ! the same way so that the compiler forms c2 the same way (bit-for-bit the same steps)
+      if (cfl_longitudinal) then
+        c2max = 0.0_dp
+        !$omp parallel do default(none) shared(n, cs, rho, mat) reduction(max:c2max) schedule(static)
+        do i = 1, n
+          c2max = max(c2max, cs(i) * cs(i) + 4.0_dp / 3.0_dp * eos_shear_modulus(mat(i)) / rho(i))
+        end do
+        !$omp end parallel do
+        dt = c_cfl * h / sqrt(c2max)                  ! Eq. (A.3), P-wave speed
+      else
+        dt = c_cfl * h / maxval(cs)                   ! Eq. (A.3) as written
+      end if
+    end if
     if (dt_max > 0.0_dp) dt = min(dt, dt_max)
     if (t + dt > t_stop) dt = t_stop - t
   end function integrator_time_step
@@ -201,31 +214,31 @@ contains
     lists_cover = nbr_start(n + 1) > 1
   end function lists_cover
 
-  !> max_i c_i^2 over all particles, or (interacting_only) over those with another particle
-  !> closer than r_support; c_i as chosen by cfl_longitudinal.
-  real(dp) function max_signal_speed2(n, x, cs, rho, mat, h, interacting_only) result(c2max)
+  !> Eq. (A.3) over the particles with another particle closer than r_support (c_i as chosen by
+  !> cfl_longitudinal); 0 when there is none.
+  real(dp) function interacting_time_step(n, x, cs, rho, mat, h) result(dt)
     integer(i4), intent(in) :: n
     real(dp), intent(in) :: x(3, n), cs(n), rho(n), h
     integer(i4), intent(in) :: mat(n)
-    logical, intent(in) :: interacting_only
-    real(dp) :: c2, r2_support
+    real(dp) :: c2, c2max, r2_support
     integer(i4) :: i
     c2max = 0.0_dp
     r2_support = (kernel_support() * h)**2
-    !$omp parallel do default(none) shared(n, x, cs, rho, mat, interacting_only, r2_support, &
-    !$omp   cfl_longitudinal) private(c2) reduction(max:c2max) schedule(static)
+    !$omp parallel do default(none) shared(n, x, cs, rho, mat, r2_support, cfl_longitudinal) &
+    !$omp   private(c2) reduction(max:c2max) schedule(static)
     do i = 1, n
       c2 = cs(i) * cs(i)
       if (cfl_longitudinal) c2 = c2 + 4.0_dp / 3.0_dp * eos_shear_modulus(mat(i)) / rho(i)
       ! c2max here is this thread's running maximum: only a particle that would raise it needs
       ! the neighbour search (a few per thread), and the maximum comes out the same
-      if (interacting_only .and. c2 > c2max) then
-        if (.not. has_neighbour(n, x, i, r2_support)) cycle
+      if (c2 > c2max) then
+        if (has_neighbour(n, x, i, r2_support)) c2max = c2
       end if
-      c2max = max(c2max, c2)
     end do
     !$omp end parallel do
-  end function max_signal_speed2
+    dt = 0.0_dp
+    if (c2max > 0.0_dp) dt = c_cfl * h / sqrt(c2max)
+  end function interacting_time_step
 
   !> Another particle lies closer to particle i than sqrt(r2) (searched in i's Verlet list,
   !> valid at x; a particle inside a body finds one among its first entries).
