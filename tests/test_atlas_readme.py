@@ -61,6 +61,22 @@ def test_summary_counts_points_wall_times_and_changes():
             in readme_tables.summary(atlas_rows, changes, running))
 
 
+def test_time_to_finish_from_the_recent_step_and_the_mean_wall_per_step(tmp_path):
+    # 20 chunks: dt 0.5 s, then the last two (the last 10 %) at 0.25 s; 100 steps in 50 s of
+    # wall: (1e5 - 1e4) s / 0.25 s * 0.5 s = 1.8e5 s = 50 h
+    rows = ["# units: s, 1, s", "t,steps,dt"] + [f"{i},{i},{0.5 if i < 18 else 0.25}"
+                                                  for i in range(20)]
+    (tmp_path / "conserved.csv").write_text("\n".join(rows) + "\n")
+    row = {"run_id": "f", "n_requested": 100000, "v_imp": 200.0, "theta_imp": 15.0,
+           "status": "running", "t": 1e4, "t_end": 1e5, "steps": 100, "wall_seconds": 50.0,
+           "run_dir": str(tmp_path)}
+    text = readme_tables.summary([], [], [row], ladder=(2000,))
+    assert ("1e+04 s of 1e+05 s, 100 steps, 0.0 h wall so far; ~50.0 h more at its recent step, "
+            "dt = 0.25 s, and its mean 0.5 s of wall a step)") in text
+    row["run_dir"] = str(tmp_path / "gone")       # unreadable: no estimate, no traceback
+    assert "wall so far)" in readme_tables.summary([], [], [row], ladder=(2000,))
+
+
 def test_early_stop_summary_counts_passes_savings_and_worst_misses():
     def row(criterion, v, t_stop, passes, m, a):
         return {"criterion": criterion, "v_imp": v, "theta_imp": "15", "n_total": "2000",

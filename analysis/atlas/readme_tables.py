@@ -56,6 +56,30 @@ def _hours(seconds) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
+#: the share of a run's last chunks whose time step stands for the steps still to come
+RECENT_SHARE = 0.1
+
+
+def _time_to_finish(row) -> str:
+    """"; ~H h more at ..." for an unfinished run: the simulated time left over the median step
+    of the last RECENT_SHARE of its chunks (``conserved.csv``), times its mean wall time a step
+    so far. Empty when the run directory or its numbers cannot be read."""
+    try:
+        t, steps, wall = float(row["t"]), int(row["steps"]), float(row["wall_seconds"])
+        with open(Path(row["run_dir"]) / "conserved.csv") as f:
+            table = list(csv.DictReader(line for line in f if not line.startswith("#")))
+        dts = [float(r["dt"]) for r in table]
+    except (KeyError, TypeError, ValueError, OSError):
+        return ""
+    if not dts or steps <= 0 or wall <= 0:
+        return ""
+    recent = statistics.median(dts[-max(1, math.ceil(RECENT_SHARE * len(dts))):])
+    per_step = wall / steps
+    left = max(0.0, float(row.get("t_end") or 0) - t) / recent * per_step
+    return (f"; ~{_hours(left)} more at its recent step, dt = {recent:.3g} s, and its mean "
+            f"{per_step:.2g} s of wall a step")
+
+
 def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None) -> str:
     """The ``summary`` section: per N the points done and their wall time, the convergence,
     the classes at the finest N, the changes since the first atlas, the 1e5-particle run and
@@ -87,7 +111,8 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None) -> st
                    and r.get("theta_imp") == FULL_THETA]
         where = (f" ({started[-1].get('status')} at t = {started[-1].get('t') or 0:.3g} s of "
                  f"{started[-1].get('t_end') or 0:.3g} s, {started[-1].get('steps') or 0} steps, "
-                 f"{_hours(started[-1].get('wall_seconds') or 0)} wall so far)" if started else "")
+                 f"{_hours(started[-1].get('wall_seconds') or 0)} wall so far"
+                 f"{_time_to_finish(started[-1])})" if started else "")
         lines.append(f"The {FULL_N}-particle run ({FULL_V_IMP:g} m/s, {FULL_THETA:g} deg): "
                      f"not finished{where}.")
     if remaining:
