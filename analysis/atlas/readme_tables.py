@@ -196,6 +196,9 @@ def main(argv=None) -> int:
         runs = cat.final_table()
     finally:
         cat.close()
+    for row in runs:      # the final table leaves run_dir empty; a run's directory is its id
+        if not row.get("run_dir") and row.get("run_id"):
+            row["run_dir"] = str(Path(args.workspace) / row["run_id"])
     readme = Path(args.readme)
     text = readme.read_text()
     base = cfg.load(args.config)
