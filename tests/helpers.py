@@ -24,3 +24,21 @@ def small_catalogue(ws):
                                         "hit_and_run": False, "n_lr": 500}])
             k += 1
     cat.close()
+
+
+def saved_reference(npz_name: str, maker_name: str):
+    """A bit-for-bit reference of tests/data: (the build that made it, its arrays, the maker
+    module that evaluates the same thing with the build that imports it)."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    data = Path(__file__).parent / "data"
+    spec = importlib.util.spec_from_file_location(maker_name, data / f"{maker_name}.py")
+    maker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maker)
+    with np.load(data / npz_name) as saved:
+        ref = {k: saved[k] for k in saved.files}
+    return json.loads(str(ref.pop("meta")))["build"], ref, maker

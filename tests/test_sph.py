@@ -1,7 +1,6 @@
 """Conservation, Bonet-Lok correction, viscosity, elastic waves and energy of the SPH core."""
 
 import dataclasses
-import importlib.util
 
 import numpy as np
 import pytest
@@ -10,6 +9,8 @@ from pyexp import lattice, sph, verification
 from pyexp.materials import basalt
 from pyexp.sph import Numerics
 from pyexp.state import ParticleState
+
+from helpers import saved_reference
 
 
 def test_pair_forces_conserve_linear_momentum_to_round_off():
@@ -86,16 +87,7 @@ def test_corrected_stress_force_changes_only_the_deviatoric_part():
 
 
 def _paper_reference():
-    import json
-    from pathlib import Path
-    path = Path(__file__).parent / "data" / "paper_derivatives.npz"
-    spec = importlib.util.spec_from_file_location("make_paper_reference",
-                                                  path.with_name("make_paper_reference.py"))
-    maker = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(maker)
-    with np.load(path) as data:
-        ref = {k: data[k] for k in data.files}
-    return json.loads(str(ref.pop("meta")))["build"], ref, maker
+    return saved_reference("paper_derivatives.npz", "make_paper_reference")
 
 
 def test_paper_stress_force_is_bit_for_bit_the_code_before_the_option():

@@ -16,6 +16,8 @@ from pyexp.materials import basalt
 from pyexp.sph import Numerics
 from pyexp.state import ParticleState
 
+from helpers import saved_reference
+
 H = 100.0
 
 
@@ -140,17 +142,7 @@ def test_cfl_particles_at_its_default_leaves_ids_alone():
 
 
 def _steps_reference():
-    import importlib.util
-    import json
-    from pathlib import Path
-    path = Path(__file__).parent / "data" / "paper_steps.npz"
-    spec = importlib.util.spec_from_file_location("make_steps_reference",
-                                                  path.with_name("make_steps_reference.py"))
-    maker = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(maker)
-    with np.load(path) as data:
-        ref = {k: data[k] for k in data.files}
-    return json.loads(str(ref.pop("meta")))["build"], ref, maker
+    return saved_reference("paper_steps.npz", "make_steps_reference")
 
 
 def test_default_steps_are_bit_for_bit_the_code_before_cfl_particles():

@@ -55,8 +55,14 @@ def evaluate() -> dict:
     return out
 
 
-if __name__ == "__main__":
-    path = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).with_name("paper_derivatives.npz")
+def write(default_name: str, arrays_of) -> None:
+    """Saves arrays_of() with this build's signature and code to argv[1], or to default_name
+    beside this file."""
+    path = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).with_name(default_name)
     meta = {"build": build_signature(), "code": provenance.code_info()}
-    np.savez(path, meta=json.dumps(meta), **evaluate())
+    np.savez(path, meta=json.dumps(meta), **arrays_of())
     print(path, json.dumps(meta["build"]))
+
+
+if __name__ == "__main__":
+    write("paper_derivatives.npz", evaluate)

@@ -11,13 +11,11 @@ Numerics.cfl_particles existed (commit 7f6d7e7):
 
 import dataclasses
 import importlib.util
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from pyexp import lattice, provenance, sph
+from pyexp import lattice, sph
 
 #: the final-state fields compared, besides each step's dt
 FIELDS = ("x", "v", "rho", "u", "s")
@@ -55,7 +53,4 @@ def evaluate() -> dict:
 
 
 if __name__ == "__main__":
-    path = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).with_name("paper_steps.npz")
-    meta = {"build": build_signature(), "code": provenance.code_info()}
-    np.savez(path, meta=json.dumps(meta), **evaluate())
-    print(path, json.dumps(meta["build"]))
+    _signature_module().write("paper_steps.npz", evaluate)
