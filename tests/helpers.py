@@ -42,3 +42,16 @@ def saved_reference(npz_name: str, maker_name: str):
     with np.load(data / npz_name) as saved:
         ref = {k: saved[k] for k in saved.files}
     return json.loads(str(ref.pop("meta")))["build"], ref, maker
+
+
+def evaluate_against_saved(npz_name: str, maker_name: str):
+    """(this build's arrays, the saved ones) of a bit-for-bit reference of tests/data, or a
+    pytest skip where the build differs from the one that saved it: the bits depend on the
+    compiler, its flags and, for -march=native, the CPU."""
+    import pytest
+
+    build, ref, maker = saved_reference(npz_name, maker_name)
+    if build != maker.build_signature():
+        pytest.skip(f"requires the build that made the reference ({build}); this one is "
+                    f"{maker.build_signature()}")
+    return maker.evaluate(), ref

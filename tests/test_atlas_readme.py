@@ -75,6 +75,8 @@ def test_time_to_finish_from_the_recent_step_and_the_mean_wall_per_step(tmp_path
             "dt = 0.25 s, and its mean 0.5 s of wall a step)") in text
     row["run_dir"] = str(tmp_path / "gone")       # unreadable: no estimate, no traceback
     assert "wall so far)" in readme_tables.summary([], [], [row], ladder=(2000,))
+    row.update(run_dir=str(tmp_path), t_end=None)   # no end time: no estimate either (not "0 h")
+    assert "wall so far)" in readme_tables.summary([], [], [row], ladder=(2000,))
 
 
 def test_early_stop_summary_counts_passes_savings_and_worst_misses():

@@ -10,7 +10,7 @@ from pyexp.materials import basalt
 from pyexp.sph import Numerics
 from pyexp.state import ParticleState
 
-from helpers import saved_reference
+from helpers import evaluate_against_saved
 
 
 def test_pair_forces_conserve_linear_momentum_to_round_off():
@@ -86,20 +86,13 @@ def test_corrected_stress_force_changes_only_the_deviatoric_part():
     assert np.abs(a.acc - b.acc).max() > 1e-3 * np.abs(a.acc).max()
 
 
-def _paper_reference():
-    return saved_reference("paper_derivatives.npz", "make_paper_reference")
-
-
 def test_paper_stress_force_is_bit_for_bit_the_code_before_the_option():
-    # tests/data/paper_derivatives.npz: the default's derivatives as computed by the code before
-    # Numerics.stress_force existed (commit c05f921); the same build must reproduce them to the
-    # bit (bits depend on compiler, flags and, for -march=native, the CPU: elsewhere, skip)
-    build, ref, maker = _paper_reference()
-    if build != maker.build_signature():
-        pytest.skip(f"requires the build that made the reference ({build}); this one is "
-                    f"{maker.build_signature()}")
-    got = maker.evaluate()
-    for name in (*maker.FIELDS, "gradv"):
+    # tests/data/paper_derivatives.npz: the default's derivatives and velocity gradient as
+    # computed by the code before Numerics.stress_force existed (commit c05f921); the same build
+    # must reproduce them to the bit (elsewhere: skipped)
+    got, ref = evaluate_against_saved("paper_derivatives.npz", "make_paper_reference")
+    assert set(got) == set(ref)
+    for name in sorted(ref):
         assert np.array_equal(got[name], ref[name]), name
 
 

@@ -16,7 +16,7 @@ from pyexp.materials import basalt
 from pyexp.sph import Numerics
 from pyexp.state import ParticleState
 
-from helpers import saved_reference
+from helpers import evaluate_against_saved
 
 H = 100.0
 
@@ -141,21 +141,13 @@ def test_cfl_particles_at_its_default_leaves_ids_alone():
     assert config.run_id(overridden) != "ca22e24e01ad34c4"
 
 
-def _steps_reference():
-    return saved_reference("paper_steps.npz", "make_steps_reference")
-
-
 def test_default_steps_are_bit_for_bit_the_code_before_cfl_particles():
     # tests/data/paper_steps.npz: every dt and the final state of 30 default steps (10 with the
-    # bulk speed), computed by the code before Numerics.cfl_particles existed (commit 7f6d7e7).
-    # A first version of the option formed c^2 in two statements, and the compiler then fused
-    # it differently: dt moved by one unit in the last place, and with it every run.
-    # (Bits depend on compiler, flags and, for -march=native, the CPU: elsewhere, skip.)
-    build, ref, maker = _steps_reference()
-    if build != maker.build_signature():
-        pytest.skip(f"requires the build that made the reference ({build}); this one is "
-                    f"{maker.build_signature()}")
-    got = maker.evaluate()
+    # bulk speed), computed by the code before Numerics.cfl_particles existed (commit 7f6d7e7);
+    # the same build must reproduce them to the bit (elsewhere: skipped). A first version of
+    # the option formed c^2 in two statements, and the compiler then fused it differently: dt
+    # moved by one unit in the last place, and with it every run.
+    got, ref = evaluate_against_saved("paper_steps.npz", "make_steps_reference")
     assert set(got) == set(ref)
     for name in sorted(ref):
         assert np.array_equal(got[name], ref[name]), name

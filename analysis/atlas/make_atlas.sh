@@ -26,7 +26,7 @@
 #              particles with neighbours (numerics.cfl_particles=interacting: with the paper's
 #              rule, one escaped particle at its frozen density of 45 kg/m^3 held dt at 0.09 s
 #              from 9.3e3 s on; docs/performance.md). Measured: 3-5 steps/s on one shared
-#              thread at dt ~ 0.24 s: ~25 h on one thread (FULL_THREADS=1 beside one grid
+#              thread at dt ~ 0.24 s: ~22 h on one thread (FULL_THREADS=1 beside one grid
 #              worker, as it was run), less on two
 #   products   tables and figures from the catalogue (minutes)
 set -euo pipefail

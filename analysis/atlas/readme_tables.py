@@ -66,6 +66,7 @@ def _time_to_finish(row) -> str:
     so far. Empty when the run directory or its numbers cannot be read."""
     try:
         t, steps, wall = float(row["t"]), int(row["steps"]), float(row["wall_seconds"])
+        t_end = float(row["t_end"])
         with open(Path(row["run_dir"]) / "conserved.csv") as f:
             table = list(csv.DictReader(line for line in f if not line.startswith("#")))
         dts = [float(r["dt"]) for r in table]
@@ -75,7 +76,7 @@ def _time_to_finish(row) -> str:
         return ""
     recent = statistics.median(dts[-max(1, math.ceil(RECENT_SHARE * len(dts))):])
     per_step = wall / steps
-    left = max(0.0, float(row.get("t_end") or 0) - t) / recent * per_step
+    left = max(0.0, t_end - t) / recent * per_step
     return (f"; ~{_hours(left)} more at its recent step, dt = {recent:.3g} s, and its mean "
             f"{per_step:.2g} s of wall a step")
 
