@@ -14,7 +14,18 @@ study: a class counts when it holds at two successive resolutions):
 4. classes agree at the first two rungs but the outcome at N_k lies within the margins of a
    threshold (``near_thresholds``) -> not converged: run N_{k+1};
 5. a point that needs a rung above the ladder (or above ``max_n``), or for which the budget ran
-   out, stays not converged, with that reason.
+   out, stays not converged, with that reason;
+6. a class that is "unclassified", or that the outcome's own values do not give (a value
+   missing), cannot be judged: not converged, run N_{k+1}.
+
+The refinement budget is wall-clock seconds (thread-seconds for one-thread runs): everything
+the refinement runs (rungs above the first two) have recorded, finished or not, in the
+catalogue or, for a run a sweep has not catalogued yet, in its ``run.json``. Once it is spent,
+no refinement run starts, and the points that wanted one say so; a refinement run already
+started is finished, so that a call interrupted and resumed does what one unbroken call does.
+Before it is spent, a round starts only as many new refinement runs as the rest of the budget
+pays for at the runs' estimated cost (``run_costs``), so the budget is overrun by at most about
+one run's estimate, not a round's.
 
 A point is "near" a threshold when moving M_lr / M_target by up to MASS_MARGIN, or b/a or c/a by
 up to AXIS_MARGIN (one at a time, or together), changes its class under
@@ -35,6 +46,7 @@ import csv
 import itertools
 import json
 import math
+import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,7 +55,8 @@ from .remnants import classify
 
 __all__ = ["STUDY_V_IMPS", "STUDY_THETAS", "LADDER", "MASS_MARGIN", "AXIS_MARGIN", "PointStatus",
            "near_thresholds", "judge", "point_configs", "status", "run", "status_rows", "write_rows",
-           "markdown_table", "refinement_seconds", "remaining_estimate", "COST_EXPONENT"]
+           "markdown_table", "refinement_seconds", "refinement_spent", "remaining_estimate",
+           "run_costs", "COST_EXPONENT"]
 
 #: the study's grid (Sect. 3.2): v_imp 50..400 m/s by 25 and theta_imp 5..45 deg by 5
 STUDY_V_IMPS = tuple(float(v) for v in range(50, 401, 25))
@@ -110,6 +123,7 @@ class PointStatus:
     reason: str = ""
     next_n: int | None = None
     near: list = field(default_factory=list)
+    failed: dict = field(default_factory=dict)   # {N: why} of the runs that failed at a rung it wants
 
     @property
     def finest_n(self) -> int | None:
@@ -144,8 +158,11 @@ def judge(point: PointStatus, ladder=LADDER, max_n: int | None = None) -> PointS
     o = point.outcomes.get(fine) or {}
     point.near = near_thresholds(o.get("m_lr_ratio"), o.get("b_a"), o.get("c_a"),
                                  o.get("merger_mass", 2.0))
+    unjudged = _unjudgeable(c_fine, o)
     if c_coarse != c_fine:
         why = f"class changed from {c_coarse} at N = {coarse} to {c_fine} at N = {fine}"
+    elif unjudged:
+        why = f"{c_fine} at N = {coarse} and {fine}, but {unjudged}"
     elif k >= 2:
         point.converged, point.next_n = True, None
         point.reason = (f"{c_fine} at N = {coarse} and {fine} (refined)"
@@ -161,6 +178,20 @@ def judge(point: PointStatus, ladder=LADDER, max_n: int | None = None) -> PointS
     point.next_n = above
     point.reason = why if above is not None else f"{why}; no finer rung in the ladder (max N {fine})"
     return point
+
+
+def _unjudgeable(recorded: str, outcome: dict) -> str:
+    """Why an outcome's class cannot be judged (empty: it can): "unclassified" is no shape,
+    and a class its own values do not give (a value missing, or another classification)
+    cannot be placed against the thresholds."""
+    if recorded == "unclassified":
+        return "unclassified: a class cannot be judged"
+    derived = classify(outcome.get("m_lr_ratio"), outcome.get("b_a"), outcome.get("c_a"),
+                       merger_mass=outcome.get("merger_mass", 2.0))
+    if derived != recorded:
+        return (f"its outcome values give {derived}, not the recorded {recorded}: the margins "
+                "cannot be judged")
+    return ""
 
 
 def point_configs(base: cfg.RunConfig, v_imp: float, theta_imp: float, ladder=LADDER) -> dict:
@@ -180,11 +211,19 @@ def _outcome_of(row: dict) -> dict:
 
 
 def status(base: cfg.RunConfig, catalogue_rows, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS,
-           ladder=LADDER, max_n: int | None = None) -> list:
+           ladder=LADDER, max_n: int | None = None, budget_s: float | None = None,
+           workspace=None, failed: dict | None = None) -> list:
     """Every grid point's PointStatus, judged from the finished runs among ``catalogue_rows``
-    (``Catalogue.final_table``) whose run ids the grid's configurations have."""
+    (``Catalogue.final_table``) whose run ids the grid's configurations have. A run the point
+    wants next that failed (a catalogue row with status ``failed``, or ``failed``: {run id:
+    why} of runs a sweep refused or lost) is named in its reason and ``failed``. With
+    ``budget_s``, the refinement budget is applied as the module's docstring says (the
+    walls of runs not catalogued yet are read from ``workspace``'s run directories)."""
     by_id = {r["run_id"]: r for r in catalogue_rows
              if r.get("status") == "done" and r.get("shape_class") is not None}
+    errors = {r["run_id"]: r.get("error") or "no reason recorded" for r in catalogue_rows
+              if r.get("status") == "failed"}
+    errors.update(failed or {})
     points = []
     for v, theta in itertools.product(v_imps, thetas):
         p = PointStatus(float(v), float(theta))
@@ -194,8 +233,109 @@ def status(base: cfg.RunConfig, catalogue_rows, v_imps=STUDY_V_IMPS, thetas=STUD
             if rid in by_id:
                 p.classes[n] = by_id[rid]["shape_class"]
                 p.outcomes[n] = _outcome_of(by_id[rid])
-        points.append(judge(p, ladder, max_n))
+        points.append(_note_failures(judge(p, ladder, max_n), ladder, errors))
+    if budget_s is not None:
+        spent = refinement_spent(points, catalogue_rows, ladder, workspace)
+        if spent >= budget_s:
+            for p in points:
+                if (p.next_n is not None and p.next_n not in tuple(ladder)[:2]
+                        and not _started(p.run_ids[p.next_n], catalogue_rows, workspace)):
+                    p.reason += (f"; refinement budget of {budget_s / 3600:g} h spent "
+                                 f"({spent / 3600:.1f} h) before N = {p.next_n}")
+                    p.next_n = None
     return points
+
+
+def _note_failures(point: PointStatus, ladder, errors: dict) -> PointStatus:
+    for n in (_wanted(point, ladder) if point.next_n is not None else ()):
+        rid = point.run_ids.get(n)
+        if rid in errors:
+            point.failed[n] = errors[rid]
+            text = f"the run at N = {n} ({rid}) failed: {errors[rid]}"
+            point.reason = (text if point.reason.startswith("not run yet")
+                            else f"{point.reason}; {text}")
+    return point
+
+
+def _run_record(workspace, rid) -> dict | None:
+    if workspace is None:
+        return None
+    try:
+        return json.loads((Path(workspace) / rid / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _started(rid, catalogue_rows, workspace) -> bool:
+    """Whether a run has begun and not finished (a catalogue row that is not done, or a run
+    directory with a checkpoint or a record that a sweep has not catalogued yet)."""
+    rows = [r for r in catalogue_rows if r.get("run_id") == rid]
+    if rows:
+        return rows[0].get("status") != "done"
+    record = _run_record(workspace, rid)
+    if record is not None:
+        return record.get("status") != "done"
+    return workspace is not None and any((Path(workspace) / rid).glob("checkpoint*"))
+
+
+def refinement_spent(points, catalogue_rows, ladder=LADDER, workspace=None) -> float:
+    """Wall-clock seconds the grid's refinement runs (rungs above the first two) have
+    recorded, finished or not: their catalogue rows, and for one not catalogued yet its
+    ``run.json`` in ``workspace``."""
+    first = tuple(ladder)[:2]
+    wanted = {rid for p in points for n, rid in p.run_ids.items() if n not in first}
+    by_id = {r["run_id"]: r for r in catalogue_rows if r.get("run_id") in wanted}
+    spent = sum(float(r.get("wall_seconds") or 0.0) for r in by_id.values())
+    for rid in wanted - set(by_id):
+        record = _run_record(workspace, rid)
+        if record is not None:
+            spent += float(record.get("wall_seconds") or 0.0)
+    return spent
+
+
+def _catalogue_rows(ws: Path) -> list:
+    from .catalogue import Catalogue  # noqa: PLC0415
+
+    if not (ws / "catalog.sqlite").exists():
+        return []
+    cat = Catalogue(ws / "catalog.sqlite", readonly=True)
+    try:
+        return cat.final_table()
+    finally:
+        cat.close()
+
+
+def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
+    """The configurations of the next round: every wanted run at the first two rungs, the
+    refinement runs already started, and as many new refinement runs as the rest of the
+    budget pays for (at least one while any is left); none a sweep of this call gave up on."""
+    first, started, new = [], [], []
+    for p in points:
+        if p.next_n is None:
+            continue
+        for n, conf in point_configs(base, p.v_imp, p.theta_imp, _wanted(p, ladder)).items():
+            rid = p.run_ids[n]
+            if rid in given_up:
+                continue
+            if n in tuple(ladder)[:2]:
+                first.append(conf)
+            elif _started(rid, rows, ws):
+                started.append(conf)
+            else:
+                new.append(conf)
+    order = (lambda c: (c.impact.n_total, c.impact.v_imp, c.impact.theta_imp))
+    new.sort(key=order)
+    if budget_s is not None and new:
+        left = budget_s - refinement_spent(points, rows, ladder, ws)
+        costs = run_costs(points, ladder)
+        take, total = 0, 0.0
+        for conf in new:
+            cost = costs.get(conf.impact.n_total) or 0.0
+            if take and total + cost > left:
+                break
+            take, total = take + 1, total + cost
+        new = new[:take]
+    return sorted(first + started, key=order) + new
 
 
 def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS, ladder=LADDER,
@@ -203,51 +343,35 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         threads_per_run: int = 1, progress: bool = True, allow_code_change: bool = False,
         on_round=None) -> list:
     """Runs the grid at the first two rungs, then refines, round by round, every point that
-    is not converged at the rung it needs next, until none needs one or ``budget_s`` is spent:
-    the wall-clock seconds the refinement runs (rungs above the first two) recorded in the
-    catalogue, summed over every call, so that the budget holds across interrupted and
-    resumed calls (the grid's first two rungs are not counted nor stopped). Returns the final
-    statuses. ``on_round(round, statuses)``
-    is called after each round."""
+    is not converged at the rung it needs next, until none needs one or the refinement
+    budget ``budget_s`` (seconds; the module's docstring says how it counts and holds across
+    interrupted and resumed calls) is spent. A run that fails or that its sweep refuses is not
+    tried again in this call; its point says why (``PointStatus.failed``), and the next call
+    tries it again. Returns the final statuses. ``on_round(round, statuses)`` is called
+    before each round."""
     from . import sweep as sweep_  # noqa: PLC0415
-    from .catalogue import Catalogue  # noqa: PLC0415
     from .rundir import workspace_path  # noqa: PLC0415
 
     ws = workspace_path(workspace)
     for n in tuple(ladder)[:2]:
         if max_n is not None and n > max_n:
             raise cfg.ConfigError(f"max_n = {max_n} is below the ladder's second rung {n}")
+    given_up: dict = {}
     round_no = 0
     while True:
-        cat = Catalogue(ws / "catalog.sqlite") if (ws / "catalog.sqlite").exists() else None
-        try:
-            rows = cat.final_table() if cat is not None else []
-        finally:
-            if cat is not None:
-                cat.close()
-        points = status(base, rows, v_imps, thetas, ladder, max_n)
+        rows = _catalogue_rows(ws)
+        points = status(base, rows, v_imps, thetas, ladder, max_n, budget_s, ws, given_up)
         if on_round is not None:
             on_round(round_no, points)
         # the first two rungs of every point in one sweep (all the grid's runs at once, so
         # that the workers are never idle between rungs), then one rung per round
-        todo = [conf for p in points if p.next_n is not None
-                for n, conf in point_configs(base, p.v_imp, p.theta_imp, _wanted(p, ladder)).items()]
+        todo = _round(base, points, rows, ws, ladder, budget_s, given_up)
         if not todo:
             return points
-        refining = all(c.impact.n_total not in tuple(ladder)[:2] for c in todo)
-        if refining and budget_s is not None and refinement_seconds(points, ladder) >= budget_s:
-            for p in points:
-                if p.next_n is not None:
-                    p.reason += (f"; refinement budget of {budget_s / 3600:g} h spent before "
-                                 f"N = {p.next_n}")
-            return points
-        todo.sort(key=lambda c: (c.impact.n_total, c.impact.v_imp, c.impact.theta_imp))
         report = sweep_.sweep(todo, ws, workers=workers, threads_per_run=threads_per_run,
                               progress=progress, allow_code_change=allow_code_change)
+        given_up.update({rid: err or "no reason recorded" for rid, err in report.failed})
         round_no += 1
-        if report.failed and report.computed == len(report.failed):
-            raise RuntimeError("every run of the round failed: " +
-                               "; ".join(f"{rid}: {err}" for rid, err in report.failed[:3]))
 
 
 #: how a run's cost grows with N where no run at that N has finished yet: N particles times
@@ -261,29 +385,34 @@ def remaining_estimate(points, ladder=LADDER) -> dict:
     cost of a run at N is the median wall time of the finished runs at N, else that at the
     nearest finished N scaled by (N / N_done)^COST_EXPONENT (None when nothing has finished).
     Refinement that later rungs will ask for is not counted: it depends on their outcomes."""
-    walls = {}
-    for p in points:
-        for n, o in p.outcomes.items():
-            if o.get("wall_seconds"):
-                walls.setdefault(n, []).append(float(o["wall_seconds"]))
-    median = {n: sorted(w)[len(w) // 2] if len(w) % 2 else 0.5 * sum(sorted(w)[len(w) // 2 - 1:
-              len(w) // 2 + 1]) for n, w in walls.items()}
+    costs = run_costs(points, ladder)
     wanted = {}
     for p in points:
         if p.next_n is None:
             continue
         for n in _wanted(p, ladder):
             wanted[n] = wanted.get(n, 0) + 1
+    return {n: (count, count * costs[n] if n in costs else None)
+            for n, count in sorted(wanted.items())}
+
+
+def run_costs(points, ladder=LADDER) -> dict:
+    """{N: estimated wall seconds of one run at N} for every N of the ladder: the median wall
+    time of the finished runs at N, else that at the nearest finished N scaled by
+    (N / N_done)^COST_EXPONENT; empty when nothing has finished."""
+    walls = {}
+    for p in points:
+        for n, o in p.outcomes.items():
+            if o.get("wall_seconds"):
+                walls.setdefault(n, []).append(float(o["wall_seconds"]))
+    median = {n: statistics.median(w) for n, w in walls.items()}
     out = {}
-    for n, count in sorted(wanted.items()):
+    for n in set(ladder) | set(median):
         if n in median:
-            cost = median[n]
+            out[n] = median[n]
         elif median:
             near = min(median, key=lambda m: abs(math.log(n / m)))
-            cost = median[near] * (n / near) ** COST_EXPONENT
-        else:
-            cost = None
-        out[n] = (count, None if cost is None else count * cost)
+            out[n] = median[near] * (n / near) ** COST_EXPONENT
     return out
 
 

@@ -751,9 +751,11 @@ def cmd_atlas(args) -> int:
                 raise cfg.ConfigError(f"no catalogue in workspace {workspace} (run `pyexp atlas run` first)")
             cat = Catalogue(path, readonly=True)
             try:
-                points = atlas.status(base, cat.final_table(), v_imps, thetas, ladder, args.max_n)
+                rows = cat.final_table()
             finally:
                 cat.close()
+            points = atlas.status(base, rows, v_imps, thetas, ladder, args.max_n,
+                                  args.budget_hours * 3600 if args.budget_hours else None, workspace)
     except cfg.ConfigError as exc:
         return _fail_input(str(exc))
     except RuntimeError as exc:
@@ -770,6 +772,14 @@ def cmd_atlas(args) -> int:
         stats, lc = _observed_for_compare()
         for path in plots.atlas_figures(points, args.figures, v_esc, ladder, stats, lc):
             print(f"  written: {path}")
+    failed = [(p, n, why) for p in points for n, why in p.failed.items()]
+    for p, n, why in failed:
+        print(f"pyexp atlas: {p.v_imp:g} m/s, {p.theta_imp:g} deg at N = {n} ({p.run_ids[n]}) "
+              f"failed: {why}", file=sys.stderr)
+    if failed and args.action == "run":
+        print(f"pyexp atlas: {len(failed)} run(s) failed (above); the tables are written; "
+              "`pyexp atlas run` again tries them again", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -808,8 +818,9 @@ def _add_atlas(sub) -> None:
                                     "every point is run at the first two")
     p.add_argument("--max-n", dest="max_n", type=int, help="run no rung above this N")
     p.add_argument("--budget-hours", dest="budget_hours", type=float,
-                   help="start no refinement round once the refinement runs (above the first "
-                        "two rungs) have recorded this many wall-clock hours in all")
+                   help="start no refinement run once the refinement runs (above the first "
+                        "two rungs) have recorded this many wall-clock hours in all, finished "
+                        "or not (status: say which points it stopped)")
     p.add_argument("--t-end", dest="t_end", type=float, help="simulated end time of each run (s)")
     p.add_argument("--snapshots", type=int, help="evenly spaced snapshots per run")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="any configuration value")
@@ -1033,14 +1044,16 @@ def _default_atlas() -> Path:
 
 
 def _atlas_complete(table: Path) -> bool:
-    """Whether a `pyexp atlas status` table has every point run at the ladder's first two rungs
-    (a point not run yet says so in its reason)."""
+    """Whether a `pyexp atlas status` table has every point's class at the ladder's first two
+    rungs (its two coarsest ``class_N`` columns)."""
     import csv
 
     with table.open(newline="") as f:
         rows = list(csv.DictReader(f))
-    return bool(rows) and all(r.get("best_class") and not (r.get("reason") or "").startswith(
-        "not run yet") for r in rows)
+    rungs = sorted(int(k[len("class_"):]) for k in (rows[0] if rows else {})
+                   if k.startswith("class_") and k[len("class_"):].isdigit())
+    return bool(rows) and len(rungs) >= 2 and all(
+        r.get(f"class_{n}") for r in rows for n in rungs[:2])
 
 
 def _add_population_args(p, synthetic_help: str) -> None:

@@ -239,6 +239,142 @@ def test_the_refinement_budget_counts_the_wall_time_the_runs_recorded(tmp_path, 
     assert atlas.refinement_seconds([p]) == 11.0
 
 
+def _scripted_sweep(monkeypatch, law, wall=lambda conf: 100.0, error=(), refuse=(), cap=8):
+    """A fake ``sweep.sweep``: each run records ``law``'s outcome and ``wall(conf)`` seconds,
+    except the (v, theta, N) in ``error`` (catalogued with status failed) and in ``refuse``
+    (reported failed, never catalogued, as a sweep refuses a run). More than ``cap`` calls
+    raise, so that a loop that never ends fails the test instead of hanging it."""
+    calls = []
+
+    def fake(configs, workspace, **kwargs):
+        calls.append([(c.impact.v_imp, c.impact.theta_imp, c.impact.n_total) for c in configs])
+        if len(calls) > cap:
+            raise AssertionError(f"the atlas called the sweep {len(calls)} times: {calls[-3:]}")
+        failed = []
+        cat = Catalogue(workspace / "catalog.sqlite")
+        try:
+            for c in configs:
+                key, rid = (c.impact.v_imp, c.impact.theta_imp, c.impact.n_total), cfg.run_id(c)
+                if key in refuse:
+                    failed.append((rid, "refused: its checkpoint was written by other code"))
+                    continue
+                row = {"run_id": rid, "v_imp": key[0], "theta_imp": key[1], "n_particles": key[2],
+                       "status": "failed" if key in error else "done", "wall_seconds": wall(c)}
+                if key in error:
+                    row["error"] = "FloatingPointError: NaN in the state"
+                    failed.append((rid, row["error"]))
+                cat.upsert_run(row)
+                if key not in error:
+                    cat.set_outcomes(rid, [_law(*key) if law is None else law(*key)])
+        finally:
+            cat.close()
+        return sweep_mod.SweepReport(len(configs), 0, len(configs), failed, [])
+
+    monkeypatch.setattr(sweep_mod, "sweep", fake)
+    return calls
+
+
+def _flipping(v, theta, n):
+    """(100, 15) changes class at every rung (bilobed, elongated, bilobed, ...), so only the
+    ladder or the budget ends its refinement; (200, 15) is far and steady."""
+    m = {2000: 1.97, 4000: 1.90, 8000: 1.97, 16000: 1.90}[n] if (v, theta) == (100.0, 15.0) else 1.5
+    return {"m_lr_ratio": m, "b_a": 0.3, "c_a": 0.2, "shape_class": classify(m, 0.3, 0.2), "t": 1e5}
+
+
+def test_the_budget_holds_while_a_first_rung_run_keeps_failing_and_the_failure_is_not_retried(
+        tmp_path, monkeypatch):
+    calls = _scripted_sweep(monkeypatch, _flipping, error={(200.0, 15.0, 4000)})
+    points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0, 200.0), thetas=(15.0,),
+                       budget_s=1.0, progress=False)
+    ran = [k for call in calls for k in call]
+    assert ran.count((200.0, 15.0, 4000)) == 1              # failed once: not tried again
+    assert (100.0, 15.0, 8000) in ran and (100.0, 15.0, 16000) not in ran   # budget spent after 8000
+    by = {p.v_imp: p for p in points}
+    assert "budget of 0.000277778 h spent" in by[100.0].reason and by[100.0].next_n is None
+    assert by[200.0].failed == {4000: "FloatingPointError: NaN in the state"}
+    assert "the run at N = 4000" in by[200.0].reason and "failed: FloatingPointError" in by[200.0].reason
+    # a later status still says so (the catalogue's error row), and a later call tries it again
+    rows = atlas._catalogue_rows(tmp_path)
+    again = atlas.status(cfg.RunConfig(), rows, (200.0,), (15.0,))[0]
+    assert again.failed and again.next_n == 4000
+
+
+def test_a_refused_run_ends_the_loop_and_the_command_says_so(tmp_path, monkeypatch, capsys):
+    calls = _scripted_sweep(monkeypatch, None, refuse={(200.0, 15.0, 4000)})
+    points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0, 200.0), thetas=(30.0, 15.0),
+                       progress=False)
+    # one sweep of the first rungs, one refinement round (``_law``), and no retry
+    assert calls[1] == [(100.0, 15.0, 8000), (100.0, 30.0, 8000)] and len(calls) == 2
+    refused = [p for p in points if p.failed]
+    assert [(p.v_imp, p.theta_imp) for p in refused] == [(200.0, 15.0)]
+    assert "refused" in refused[0].reason
+    calls.clear()
+    csv_path = tmp_path / "a.csv"
+    assert cli.main(["atlas", "run", "--workspace", str(tmp_path), "--v-imp", "100,200",
+                     "--theta", "15,30", "--quiet", "--csv", str(csv_path)]) == 1
+    err = capsys.readouterr().err
+    assert "200 m/s, 15 deg at N = 4000" in err and "1 run(s) failed" in err
+    assert csv_path.exists() and len(csv_path.read_text().splitlines()) == 5
+    assert calls == [[(200.0, 15.0, 4000)]]
+
+
+def test_a_round_starts_only_the_refinement_runs_the_budget_pays_for(tmp_path, monkeypatch):
+    def moved(v, theta, n):         # every point changes class from 2000 to 4000, then holds
+        m = 1.97 if n == 2000 else 1.90
+        return {"m_lr_ratio": m, "b_a": 0.3, "c_a": 0.2, "shape_class": classify(m, 0.3, 0.2),
+                "t": 1e5}
+
+    calls = _scripted_sweep(monkeypatch, moved, wall=lambda c: 100.0)
+    points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0, 200.0), thetas=(15.0, 30.0),
+                       budget_s=150.0, progress=False)
+    # the first refinement run is estimated at 100 s x 2^(4/3) = 252 s: it is started (one
+    # at least), then 100 s are spent and 50 s are left, a second is started, and then none
+    assert [len(c) for c in calls] == [8, 1, 1]
+    refined = [p for p in points if 8000 in p.classes]
+    stopped = [p for p in points if "budget of 0.0416667 h spent (0.1 h)" in p.reason]
+    assert len(refined) == 2 and len(stopped) == 2 and all(p.next_n is None for p in stopped)
+    # `atlas status` with the same budget says the same; without one, the two still want 8000
+    rows = atlas._catalogue_rows(tmp_path)
+    assert sum(p.next_n == 8000 for p in atlas.status(cfg.RunConfig(), rows, (100.0, 200.0),
+                                                      (15.0, 30.0))) == 2
+    assert all(p.next_n is None for p in atlas.status(cfg.RunConfig(), rows, (100.0, 200.0),
+                                                      (15.0, 30.0), budget_s=150.0))
+    costs = atlas.run_costs(points)
+    assert costs[8000] == 100.0 and costs[16000] == pytest.approx(100.0 * 2 ** (4 / 3))
+
+
+def test_a_started_refinement_run_counts_against_the_budget_and_is_finished(tmp_path, monkeypatch):
+    calls = _scripted_sweep(monkeypatch, _flipping, wall=lambda c: 10.0)
+    atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0,), thetas=(15.0,), budget_s=1e-9,
+              progress=False)
+    assert calls == [[(100.0, 15.0, 2000), (100.0, 15.0, 4000)], [(100.0, 15.0, 8000)]]
+    # an interrupted 16000 run that no sweep has catalogued: its run.json holds its wall time
+    conf = atlas.point_configs(cfg.RunConfig(), 100.0, 15.0)[16000]
+    (tmp_path / cfg.run_id(conf)).mkdir()
+    (tmp_path / cfg.run_id(conf) / "run.json").write_text(json.dumps(
+        {"status": "interrupted", "wall_seconds": 500.0}))
+    rows = atlas._catalogue_rows(tmp_path)
+    points = atlas.status(cfg.RunConfig(), rows, (100.0,), (15.0,), workspace=tmp_path)
+    assert atlas.refinement_spent(points, rows, workspace=tmp_path) == 510.0
+    # the budget (100 s) is spent, but the started run is resumed, as an unbroken call would have
+    calls.clear()
+    atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0,), thetas=(15.0,), budget_s=100.0,
+              progress=False)
+    assert calls == [[(100.0, 15.0, 16000)]]
+
+
+def test_an_unclassified_or_inconsistent_outcome_is_not_judged_converged():
+    # elongated-like axes with more than a merger's mass: unclassified, and far from any edge
+    p = _point({2000: "unclassified", 4000: "unclassified"},
+               {n: {"m_lr_ratio": 2.5, "b_a": 0.3, "c_a": 0.2} for n in (2000, 4000)})
+    assert p.near == []
+    assert not p.converged and p.next_n == 8000 and "cannot be judged" in p.reason
+    p = _point({2000: "flat", 4000: "flat"}, {n: {} for n in (2000, 4000)})
+    assert not p.converged and p.next_n == 8000 and "recorded flat" in p.reason
+    p = _point({2000: "flat", 4000: "flat", 8000: "flat"}, {n: {} for n in (2000, 4000, 8000)})
+    assert not p.converged and p.next_n == 16000
+
+
 def test_hit_and_run_edges_lie_between_neighbours_that_differ_and_only_where_both_were_run():
     vs, ts = (100.0, 125.0, 150.0, 175.0), (10.0, 15.0, 20.0)
     hit = lambda v, t: v + 5.0 * t > 210.0          # noqa: E731  an oblique transition

@@ -61,6 +61,22 @@ def test_summary_counts_points_wall_times_and_changes():
             in readme_tables.summary(atlas_rows, changes, running))
 
 
+def test_a_refinement_rung_counts_the_points_that_need_it_and_the_budget_is_stated():
+    rows = [{"class_2000": "flat", "run_id_2000": "a", "class_4000": "bilobed", "run_id_4000": "b",
+             "class_8000": "bilobed", "run_id_8000": "c", "next_n": "", "best_class": "bilobed"},
+            {"class_2000": "flat", "run_id_2000": "d", "class_4000": "bilobed", "run_id_4000": "e",
+             "class_8000": "", "run_id_8000": "f", "next_n": "8000", "best_class": "bilobed"},
+            {"class_2000": "flat", "run_id_2000": "g", "class_4000": "flat", "run_id_4000": "h",
+             "class_8000": "", "run_id_8000": "i", "next_n": "", "best_class": "flat"}]
+    runs = [{"run_id": k, "wall_seconds": 60.0} for k in "abdegh"] + [{"run_id": "c", "wall_seconds": 1800.0}]
+    text = readme_tables.summary(rows, [], runs, ladder=(2000, 4000, 8000), budget=(48 * 3600.0, 5400.0))
+    lines = text.splitlines()
+    assert "| 4000 | 3 of 3 | 0.1 h | 1 min (1-1) |" in lines
+    assert "| 8000 | 1 of the 2 that need it so far | 0.5 h | 30 min (30-30) |" in lines
+    assert ("Refinement budget (wall time of the runs above N = 4000, finished or not): "
+            "1.5 h of 48.0 h spent.") in lines
+
+
 def test_time_to_finish_from_the_recent_step_and_the_mean_wall_per_step(tmp_path):
     # 20 chunks: dt 0.5 s, then the last two (the last 10 %) at 0.25 s; 100 steps in 50 s of
     # wall: (1e5 - 1e4) s / 0.25 s * 0.5 s = 1.8e5 s = 50 h

@@ -18,9 +18,10 @@
 #              Table 1 (pyexp.atlas). Measured at 2000: 2-7 min a run (median 4) on one
 #              thread of this machine shared with another run, ~9 h for the 135; 4000: ~9 min
 #              a run by N^(4/3), ~20 h; 8000 and 16 000: ~25 and ~60 min a run. No refinement
-#              round starts once the refinement runs have recorded BUDGET_HOURS of wall time
-#              in all (over every call: it survives kills and sessions). `pyexp atlas status`
-#              prints what is still to run and its cost from the runs done.
+#              run starts once the refinement runs have recorded BUDGET_HOURS of wall time in
+#              all, finished or not (over every call: it survives kills and sessions), and a
+#              round starts only the new runs the rest pays for at their estimated cost.
+#              `pyexp atlas status` prints what is still to run and its cost from the runs done.
 #   full       the 200 m/s, 15 deg collision with 1e5 particles to 1e5 s, late phase,
 #              snapshots at the times of the study's Fig. 2, and the time step over the
 #              particles with neighbours (numerics.cfl_particles=interacting: with the paper's
@@ -83,8 +84,8 @@ for step in $STEPS; do
       pyexp plot sequence --workspace "$WS" --run "$rid" --color damage --axis z --extent 300 \
         --out "$here/fig2_200_15_n100000.png" ;;
     products)
-      pyexp atlas status "${SCHEME[@]}" --ladder "$LADDER" --workspace "$WS" \
-        --csv "$here/atlas.csv" --markdown "$here/atlas.md" --figures "$here"
+      pyexp atlas status "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
+        --workspace "$WS" --csv "$here/atlas.csv" --markdown "$here/atlas.md" --figures "$here"
       # every resolution of 200 m/s, 15 deg (the ladder's and the 1e5-particle run)
       pyexp plot resolution --workspace "$WS" --out "$here/resolution_200_15.png" \
         --where "v_imp = 200 AND theta_imp = 15 AND t_end = 100000"
@@ -103,7 +104,8 @@ for step in $STEPS; do
       "$PY" "$root/analysis/conservation_report.py" --workspace "$WS" \
         --csv "$here/conservation.csv" | tee "$here/conservation.txt"
       # README.md's generated sections: progress, wall times, classes, changes, every point
-      "$PY" "$here/readme_tables.py" --workspace "$WS" ;;
+      "$PY" "$here/readme_tables.py" --workspace "$WS" --ladder "$LADDER" \
+        --budget-hours "$BUDGET_HOURS" ;;
     *) echo "unknown step $step" >&2; exit 2 ;;
   esac
 done

@@ -81,10 +81,12 @@ def _time_to_finish(row) -> str:
             f"{per_step:.2g} s of wall a step")
 
 
-def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None) -> str:
+def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None,
+            budget=None) -> str:
     """The ``summary`` section: per N the points done and their wall time, the convergence,
     the classes at the finest N, the changes since the first atlas, the 1e5-particle run and
-    (``remaining``: ``pyexp.atlas.remaining_estimate``) what is still to run.
+    (``remaining``: ``pyexp.atlas.remaining_estimate``) what is still to run, and
+    (``budget``: (budget, spent) in seconds) the refinement budget.
     ``runs`` are catalogue rows (``Catalogue.final_table``)."""
     by_id = {r["run_id"]: r for r in runs}
     lines = ["| N (particles) | points done | wall time, all runs | per run (median, range) |",
@@ -95,8 +97,13 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None) -> st
         walls = [w for w in walls if w]
         spread = (f"{statistics.median(walls) / 60:.0f} min ({min(walls) / 60:.0f}-"
                   f"{max(walls) / 60:.0f})" if walls else "-")
-        lines.append(f"| {n} | {sum(1 for r in atlas_rows if r.get(f'class_{n}'))} of "
-                     f"{len(atlas_rows)} | {_hours(sum(walls))} | {spread} |")
+        done = sum(1 for r in atlas_rows if r.get(f"class_{n}"))
+        if n in tuple(ladder)[:2]:
+            of = f"{done} of {len(atlas_rows)}"
+        else:       # a refinement rung is run only where a point needs it
+            wanting = sum(1 for r in atlas_rows if str(r.get("next_n") or "") == str(n))
+            of = f"{done} of the {done + wanting} that need it so far"
+        lines.append(f"| {n} | {of} | {_hours(sum(walls))} | {spread} |")
     full = [r for r in runs if r.get("n_requested") == FULL_N and r.get("v_imp") == FULL_V_IMP
             and r.get("theta_imp") == FULL_THETA and r.get("status") == "done"]
     lines.append("")
@@ -120,6 +127,9 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None) -> st
         lines += ["", "Still to run (refinement that later outcomes ask for not counted): " + "; ".join(
             f"{count} at N = {n}" + (f", ~{sec / 3600:.1f} h of one thread" if sec else "")
             for n, (count, sec) in remaining.items()) + "."]
+    if budget is not None:
+        lines += ["", f"Refinement budget (wall time of the runs above N = {ladder[1]}, finished "
+                      f"or not): {_hours(budget[1])} of {_hours(budget[0])} spent."]
     converged = sum(1 for r in atlas_rows if r.get("converged") == "True")
     lines += ["", f"Converged: **{converged} of {len(atlas_rows)}** points."]
     classes = Counter(r["best_class"] for r in atlas_rows if r.get("best_class"))
@@ -183,7 +193,22 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=str(HERE / "atlas.toml"),
                     help="the atlas's run settings (as for `pyexp atlas status`)")
     ap.add_argument("--early-stop", dest="early_stop", default=str(HERE / "early_stop.csv"))
+    ap.add_argument("--ladder", default=",".join(map(str, LADDER)),
+                    help="the atlas's particle numbers, coarsest first (as for `pyexp atlas`)")
+    ap.add_argument("--budget-hours", dest="budget_hours", type=float, default=None,
+                    help="the refinement budget (as for `pyexp atlas run`)")
     args = ap.parse_args(argv)
+    try:
+        ladder = tuple(int(n) for n in args.ladder.split(","))
+    except ValueError:
+        ladder = ()
+    if len(ladder) < 2 or any(b <= a for a, b in zip(ladder, ladder[1:])):
+        print(f"readme_tables: --ladder {args.ladder!r} must be two or more increasing particle "
+              "numbers", file=sys.stderr)
+        return 2
+    if args.budget_hours is not None and not args.budget_hours > 0:
+        print(f"readme_tables: --budget-hours {args.budget_hours} must be > 0", file=sys.stderr)
+        return 2
     for path in (args.readme, args.atlas, args.points):
         if not Path(path).exists():
             print(f"readme_tables: {path} does not exist (run step products first)", file=sys.stderr)
@@ -203,10 +228,13 @@ def main(argv=None) -> int:
     readme = Path(args.readme)
     text = readme.read_text()
     base = cfg.load(args.config)
-    remaining = atlas.remaining_estimate(atlas.status(base, runs))
+    budget_s = args.budget_hours * 3600 if args.budget_hours else None
+    points = atlas.status(base, runs, ladder=ladder, budget_s=budget_s, workspace=args.workspace)
+    remaining = atlas.remaining_estimate(points, ladder)
+    budget = (budget_s, atlas.refinement_spent(points, runs, ladder, args.workspace)) if budget_s else None
     try:
         text = splice(text, "summary", summary(_read(args.atlas), _read(args.changes), runs,
-                                               remaining=remaining))
+                                               ladder, remaining, budget))
         text = splice(text, "points", Path(args.points).read_text())
         text = splice(text, "earlystop", early_stop_summary(_read(args.early_stop)))
     except ValueError as exc:
