@@ -357,6 +357,7 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         if max_n is not None and n > max_n:
             raise cfg.ConfigError(f"max_n = {max_n} is below the ladder's second rung {n}")
     given_up: dict = {}
+    tried: set = set()
     round_no = 0
     while True:
         rows = _catalogue_rows(ws)
@@ -366,10 +367,18 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         # the first two rungs of every point in one sweep (all the grid's runs at once, so
         # that the workers are never idle between rungs), then one rung per round
         todo = _round(base, points, rows, ws, ladder, budget_s, given_up)
+        # a run is swept once per call: one that is still wanted after its sweep reported no
+        # failure (done, but with no outcome that has a class) would otherwise come back forever
+        again = {cfg.run_id(c) for c in todo} & tried
+        if again:
+            given_up.update({rid: "done, but the catalogue has no outcome with a shape class "
+                                  "for it" for rid in again})
+            continue
         if not todo:
             return points
         report = sweep_.sweep(todo, ws, workers=workers, threads_per_run=threads_per_run,
                               progress=progress, allow_code_change=allow_code_change)
+        tried.update(cfg.run_id(c) for c in todo)
         given_up.update({rid: err or "no reason recorded" for rid, err in report.failed})
         round_no += 1
 

@@ -318,6 +318,19 @@ def test_a_refused_run_ends_the_loop_and_the_command_says_so(tmp_path, monkeypat
     assert calls == [[(200.0, 15.0, 4000)]]
 
 
+def test_a_run_done_without_a_class_is_swept_once_and_named(tmp_path, monkeypatch):
+    def no_class_at_200(v, theta, n):
+        out = _law(v, theta, n)
+        return {**out, "shape_class": None} if (v, n) == (200.0, 4000) else out
+
+    calls = _scripted_sweep(monkeypatch, no_class_at_200)
+    points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0, 200.0), thetas=(30.0,),
+                       progress=False)
+    assert sum(k == (200.0, 30.0, 4000) for call in calls for k in call) == 1
+    by = {p.v_imp: p for p in points}
+    assert "no outcome with a shape class" in by[200.0].failed[4000] and by[100.0].converged
+
+
 def test_a_round_starts_only_the_refinement_runs_the_budget_pays_for(tmp_path, monkeypatch):
     def moved(v, theta, n):         # every point changes class from 2000 to 4000, then holds
         m = 1.97 if n == 2000 else 1.90
