@@ -516,10 +516,14 @@ def atlas_figures(points, out_dir, v_esc: float, ladder, observed_stats=None, li
                    color="w", s=30, label="class changed with N")
     ax.scatter([], [], marker="s", facecolors="none", edgecolors="r", linewidths=2.5,
                label="not converged")
+    if missing:
+        ax.scatter([p.v_imp for p in missing], [p.theta_imp for p in missing], marker="x",
+                   color="0.5", s=60, label="not run yet")
     _study_curves(ax, v_esc)
     _grid_axes(ax, points, v_esc)
     ax.set_title("convergence of the class over resolution")
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.25, 0.5))
+    # below the axes, so that the colour bar sits beside them
+    fig.legend(fontsize=8, loc="outside lower center", ncol=3)
     written.append(_save(fig, plt, out_dir / "convergence.png", pdf))
 
     best = [dict(p.outcomes[p.finest_n], v_imp=p.v_imp, theta_imp=p.theta_imp, status="done",
