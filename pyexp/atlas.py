@@ -24,8 +24,9 @@ catalogue or, for a run a sweep has not catalogued yet, in its ``run.json``. Onc
 no refinement run starts, and the points that wanted one say so; a refinement run already
 started is finished, so that a call interrupted and resumed does what one unbroken call does.
 Before it is spent, a round starts only as many new refinement runs as the rest of the budget
-pays for at the runs' estimated cost (``run_costs``), so the budget is overrun by at most about
-one run's estimate, not a round's.
+pays for at the runs' estimated cost (``run_costs``), after the started runs' estimated rest, so
+the budget is overrun by at most about one run's estimate, not a round's. A failed run has
+ended: trying it again is a new start, which the budget must pay for.
 
 A point is "near" a threshold when moving M_lr / M_target by up to MASS_MARGIN, or b/a or c/a by
 up to AXIS_MARGIN (one at a time, or together), changes its class under
@@ -55,7 +56,7 @@ from .remnants import classify
 
 __all__ = ["STUDY_V_IMPS", "STUDY_THETAS", "LADDER", "MASS_MARGIN", "AXIS_MARGIN", "PointStatus",
            "near_thresholds", "judge", "point_configs", "status", "run", "status_rows", "write_rows",
-           "markdown_table", "refinement_seconds", "refinement_spent", "remaining_estimate",
+           "markdown_table", "refinement_spent", "remaining_estimate",
            "run_costs", "COST_EXPONENT"]
 
 #: the study's grid (Sect. 3.2): v_imp 50..400 m/s by 25 and theta_imp 5..45 deg by 5
@@ -247,13 +248,18 @@ def status(base: cfg.RunConfig, catalogue_rows, v_imps=STUDY_V_IMPS, thetas=STUD
 
 
 def _note_failures(point: PointStatus, ladder, errors: dict) -> PointStatus:
+    texts = []
     for n in (_wanted(point, ladder) if point.next_n is not None else ()):
         rid = point.run_ids.get(n)
         if rid in errors:
             point.failed[n] = errors[rid]
-            text = f"the run at N = {n} ({rid}) failed: {errors[rid]}"
-            point.reason = (text if point.reason.startswith("not run yet")
-                            else f"{point.reason}; {text}")
+            texts.append(f"the run at N = {n} ({rid}) failed: {errors[rid]}")
+    if texts and point.reason.startswith("not run yet"):
+        missing = [n for n in tuple(ladder)[:2] if n not in point.classes and n not in point.failed]
+        point.reason = "; ".join(([f"not run yet at N = {', '.join(map(str, missing))}"]
+                                  if missing else []) + texts)
+    elif texts:
+        point.reason = "; ".join([point.reason] + texts)
     return point
 
 
@@ -266,31 +272,41 @@ def _run_record(workspace, rid) -> dict | None:
         return None
 
 
+#: the statuses of a run that has begun and not ended (a failed run has ended: trying it again
+#: is a new start, which the budget must pay for)
+_UNFINISHED = ("queued", "running", "interrupted")
+
+
 def _started(rid, catalogue_rows, workspace) -> bool:
-    """Whether a run has begun and not finished (a catalogue row that is not done, or a run
-    directory with a checkpoint or a record that a sweep has not catalogued yet)."""
-    rows = [r for r in catalogue_rows if r.get("run_id") == rid]
-    if rows:
-        return rows[0].get("status") != "done"
+    """Whether a run has begun and not ended: its run directory's record says so (it is newer
+    than the catalogue while a sweep runs it), else its catalogue row, else a checkpoint."""
     record = _run_record(workspace, rid)
     if record is not None:
-        return record.get("status") != "done"
+        return record.get("status") in _UNFINISHED
+    rows = [r for r in catalogue_rows if r.get("run_id") == rid]
+    if rows:
+        return rows[0].get("status") in _UNFINISHED
     return workspace is not None and any((Path(workspace) / rid).glob("checkpoint*"))
+
+
+def _wall_so_far(rid, catalogue_rows, workspace) -> float:
+    """The wall seconds a run has recorded: the larger of its catalogue row's and its
+    ``run.json``'s (a sweep catalogues a run only when it ends, so a row can be older)."""
+    walls = [float(r.get("wall_seconds") or 0.0) for r in catalogue_rows if r.get("run_id") == rid]
+    record = _run_record(workspace, rid)
+    if record is not None:
+        walls.append(float(record.get("wall_seconds") or 0.0))
+    return max(walls, default=0.0)
 
 
 def refinement_spent(points, catalogue_rows, ladder=LADDER, workspace=None) -> float:
     """Wall-clock seconds the grid's refinement runs (rungs above the first two) have
-    recorded, finished or not: their catalogue rows, and for one not catalogued yet its
-    ``run.json`` in ``workspace``."""
+    recorded, finished or not: for each, the larger of its catalogue row's and its
+    ``run.json``'s in ``workspace``."""
     first = tuple(ladder)[:2]
     wanted = {rid for p in points for n, rid in p.run_ids.items() if n not in first}
-    by_id = {r["run_id"]: r for r in catalogue_rows if r.get("run_id") in wanted}
-    spent = sum(float(r.get("wall_seconds") or 0.0) for r in by_id.values())
-    for rid in wanted - set(by_id):
-        record = _run_record(workspace, rid)
-        if record is not None:
-            spent += float(record.get("wall_seconds") or 0.0)
-    return spent
+    rows = [r for r in catalogue_rows if r.get("run_id") in wanted]
+    return sum(_wall_so_far(rid, rows, workspace) for rid in wanted)
 
 
 def _catalogue_rows(ws: Path) -> list:
@@ -308,7 +324,8 @@ def _catalogue_rows(ws: Path) -> list:
 def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
     """The configurations of the next round: every wanted run at the first two rungs, the
     refinement runs already started, and as many new refinement runs as the rest of the
-    budget pays for (at least one while any is left); none a sweep of this call gave up on."""
+    budget pays for once the started ones have their estimated cost (at least one while no
+    run is started and some budget is left); none a sweep of this call gave up on."""
     first, started, new = [], [], []
     for p in points:
         if p.next_n is None:
@@ -326,12 +343,15 @@ def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
     order = (lambda c: (c.impact.n_total, c.impact.v_imp, c.impact.theta_imp))
     new.sort(key=order)
     if budget_s is not None and new:
-        left = budget_s - refinement_spent(points, rows, ladder, ws)
+        # the started runs will spend about the rest of their estimated cost too
         costs = run_costs(points, ladder)
+        left = budget_s - refinement_spent(points, rows, ladder, ws) - sum(
+            max((costs.get(c.impact.n_total) or 0.0) - _wall_so_far(cfg.run_id(c), rows, ws), 0.0)
+            for c in started)
         take, total = 0, 0.0
         for conf in new:
             cost = costs.get(conf.impact.n_total) or 0.0
-            if take and total + cost > left:
+            if (take or started) and total + cost > left:
                 break
             take, total = take + 1, total + cost
         new = new[:take]
@@ -362,8 +382,6 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
     while True:
         rows = _catalogue_rows(ws)
         points = status(base, rows, v_imps, thetas, ladder, max_n, budget_s, ws, given_up)
-        if on_round is not None:
-            on_round(round_no, points)
         # the first two rungs of every point in one sweep (all the grid's runs at once, so
         # that the workers are never idle between rungs), then one rung per round
         todo = _round(base, points, rows, ws, ladder, budget_s, given_up)
@@ -374,6 +392,8 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
             given_up.update({rid: "done, but the catalogue has no outcome with a shape class "
                                   "for it" for rid in again})
             continue
+        if on_round is not None:
+            on_round(round_no, points)
         if not todo:
             return points
         report = sweep_.sweep(todo, ws, workers=workers, threads_per_run=threads_per_run,
@@ -423,13 +443,6 @@ def run_costs(points, ladder=LADDER) -> dict:
             near = min(median, key=lambda m: abs(math.log(n / m)))
             out[n] = median[near] * (n / near) ** COST_EXPONENT
     return out
-
-
-def refinement_seconds(points, ladder=LADDER) -> float:
-    """Wall-clock seconds the points' runs above the ladder's first two rungs recorded."""
-    first = tuple(ladder)[:2]
-    return float(sum(o.get("wall_seconds") or 0.0 for p in points for n, o in p.outcomes.items()
-                     if n not in first))
 
 
 def _wanted(point: PointStatus, ladder) -> tuple:

@@ -1051,7 +1051,7 @@ def _atlas_complete(table: Path) -> bool:
     with table.open(newline="") as f:
         rows = list(csv.DictReader(f))
     rungs = sorted(int(k[len("class_"):]) for k in (rows[0] if rows else {})
-                   if k.startswith("class_") and k[len("class_"):].isdigit())
+                   if k and k.startswith("class_") and k[len("class_"):].isdigit())
     return bool(rows) and len(rungs) >= 2 and all(
         r.get(f"class_{n}") for r in rows for n in rungs[:2])
 

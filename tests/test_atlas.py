@@ -233,10 +233,15 @@ def test_the_refinement_budget_counts_the_wall_time_the_runs_recorded(tmp_path, 
     # the fake runs record no wall time: a budget of 1 s is never spent, so refinement goes on
     points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0,), thetas=(15.0,), budget_s=1.0,
                        progress=False)
-    assert points[0].converged and atlas.refinement_seconds(points) == 0.0
-    p = atlas.PointStatus(1.0, 1.0, outcomes={2000: {"wall_seconds": 5.0}, 4000: {"wall_seconds": 7.0},
-                                              8000: {"wall_seconds": 11.0}, 16000: {}})
-    assert atlas.refinement_seconds([p]) == 11.0
+    assert points[0].converged and 8000 in points[0].classes
+    p = atlas.PointStatus(1.0, 1.0, run_ids={2000: "a", 4000: "b", 8000: "c", 16000: "d"})
+    rows = [{"run_id": "a", "wall_seconds": 5.0}, {"run_id": "b", "wall_seconds": 7.0},
+            {"run_id": "c", "wall_seconds": 11.0}, {"run_id": "d", "wall_seconds": 2.0}]
+    assert atlas.refinement_spent([p], rows) == 13.0            # the first two rungs are not counted
+    # a row older than the run's record (a sweep catalogues a run only when it ends)
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "run.json").write_text(json.dumps({"status": "running", "wall_seconds": 30.0}))
+    assert atlas.refinement_spent([p], rows, workspace=tmp_path) == 41.0
 
 
 def _scripted_sweep(monkeypatch, law, wall=lambda conf: 100.0, error=(), refuse=(), cap=8):
@@ -332,12 +337,7 @@ def test_a_run_done_without_a_class_is_swept_once_and_named(tmp_path, monkeypatc
 
 
 def test_a_round_starts_only_the_refinement_runs_the_budget_pays_for(tmp_path, monkeypatch):
-    def moved(v, theta, n):         # every point changes class from 2000 to 4000, then holds
-        m = 1.97 if n == 2000 else 1.90
-        return {"m_lr_ratio": m, "b_a": 0.3, "c_a": 0.2, "shape_class": classify(m, 0.3, 0.2),
-                "t": 1e5}
-
-    calls = _scripted_sweep(monkeypatch, moved, wall=lambda c: 100.0)
+    calls = _scripted_sweep(monkeypatch, _moved, wall=lambda c: 100.0)
     points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0, 200.0), thetas=(15.0, 30.0),
                        budget_s=150.0, progress=False)
     # the first refinement run is estimated at 100 s x 2^(4/3) = 252 s: it is started (one
@@ -374,6 +374,47 @@ def test_a_started_refinement_run_counts_against_the_budget_and_is_finished(tmp_
     atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0,), thetas=(15.0,), budget_s=100.0,
               progress=False)
     assert calls == [[(100.0, 15.0, 16000)]]
+
+
+def _moved(v, theta, n):
+    """Every point changes class from 2000 to 4000 and then holds."""
+    m = 1.97 if n == 2000 else 1.90
+    return {"m_lr_ratio": m, "b_a": 0.3, "c_a": 0.2, "shape_class": classify(m, 0.3, 0.2), "t": 1e5}
+
+
+def test_a_resumed_round_charges_its_started_runs_before_starting_new_ones(tmp_path, monkeypatch):
+    calls = _scripted_sweep(monkeypatch, _moved, wall=lambda c: 100.0)
+    grid = dict(v_imps=(100.0, 200.0), thetas=(15.0, 30.0), progress=False)
+    atlas.run(cfg.RunConfig(), tmp_path, budget_s=0.0, **grid)           # the first rungs only
+    calls.clear()
+    conf = atlas.point_configs(cfg.RunConfig(), 200.0, 30.0)[8000]
+    (tmp_path / cfg.run_id(conf)).mkdir()
+    (tmp_path / cfg.run_id(conf) / "run.json").write_text(json.dumps(
+        {"status": "interrupted", "wall_seconds": 10.0}))
+    # 300 s: 10 spent, and the started run's ~252 - 10 s still to come leave 48 s: no new run
+    # fits (each ~252 s), so the round resumes the started one alone
+    atlas.run(cfg.RunConfig(), tmp_path, budget_s=300.0, **grid)
+    assert calls[0] == [(200.0, 30.0, 8000)]
+
+
+def test_a_failed_refinement_run_is_not_tried_again_once_the_budget_is_spent(tmp_path, monkeypatch):
+    calls = _scripted_sweep(monkeypatch, _moved, wall=lambda c: 500.0,
+                            error={(100.0, 15.0, 8000)})
+    points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0,), thetas=(15.0,), budget_s=100.0,
+                       progress=False)
+    assert calls == [[(100.0, 15.0, 2000), (100.0, 15.0, 4000)], [(100.0, 15.0, 8000)]]
+    assert points[0].failed and "budget of 0.0277778 h spent" in points[0].reason
+    calls.clear()
+    points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0,), thetas=(15.0,), budget_s=100.0,
+                       progress=False)
+    assert calls == [] and points[0].next_n is None and "failed" in points[0].reason
+
+
+def test_a_failed_first_rung_keeps_saying_what_is_not_run_yet():
+    p = atlas.PointStatus(100.0, 15.0, run_ids={2000: "a", 4000: "b"})
+    atlas.judge(p)
+    atlas._note_failures(p, atlas.LADDER, {"b": "NaN"})
+    assert p.reason == "not run yet at N = 2000; the run at N = 4000 (b) failed: NaN"
 
 
 def test_an_unclassified_or_inconsistent_outcome_is_not_judged_converged():

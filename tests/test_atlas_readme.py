@@ -67,12 +67,15 @@ def test_a_refinement_rung_counts_the_points_that_need_it_and_the_budget_is_stat
             {"class_2000": "flat", "run_id_2000": "d", "class_4000": "bilobed", "run_id_4000": "e",
              "class_8000": "", "run_id_8000": "f", "next_n": "8000", "best_class": "bilobed"},
             {"class_2000": "flat", "run_id_2000": "g", "class_4000": "flat", "run_id_4000": "h",
-             "class_8000": "", "run_id_8000": "i", "next_n": "", "best_class": "flat"}]
-    runs = [{"run_id": k, "wall_seconds": 60.0} for k in "abdegh"] + [{"run_id": "c", "wall_seconds": 1800.0}]
+             "class_8000": "", "run_id_8000": "i", "next_n": "", "best_class": "flat"},
+            {"class_2000": "flat", "run_id_2000": "j", "class_4000": "bilobed", "run_id_4000": "k",
+             "class_8000": "", "run_id_8000": "l", "next_n": "", "best_class": "bilobed",
+             "reason": "class changed; refinement budget of 48 h spent (48.2 h) before N = 8000"}]
+    runs = [{"run_id": k, "wall_seconds": 60.0} for k in "abdeghjk"] + [{"run_id": "c", "wall_seconds": 1800.0}]
     text = readme_tables.summary(rows, [], runs, ladder=(2000, 4000, 8000), budget=(48 * 3600.0, 5400.0))
     lines = text.splitlines()
-    assert "| 4000 | 3 of 3 | 0.1 h | 1 min (1-1) |" in lines
-    assert "| 8000 | 1 of the 2 that need it so far | 0.5 h | 30 min (30-30) |" in lines
+    assert "| 4000 | 4 of 4 | 0.1 h | 1 min (1-1) |" in lines
+    assert "| 8000 | 1 of the 3 that need it so far | 0.5 h | 30 min (30-30) |" in lines
     assert ("Refinement budget (wall time of the runs above N = 4000, finished or not): "
             "1.5 h of 48.0 h spent.") in lines
 

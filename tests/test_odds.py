@@ -124,6 +124,21 @@ def test_read_atlas_takes_both_tables(tmp_path):
         odds.read_atlas(bad)
 
 
+def test_the_converged_atlas_counts_as_complete_only_with_every_point_at_both_first_rungs(tmp_path):
+    head = "v_imp,theta_imp,class_2000,class_4000,class_8000,best_class,reason\n"
+    table = tmp_path / "atlas.csv"
+    table.write_text(head + "50,5,bilobed,bilobed,,bilobed,converged\n"
+                            "75,5,bilobed,,,bilobed,the run at N = 4000 (x) failed: NaN\n")
+    assert not cli._atlas_complete(table)          # a failed first rung is not complete
+    table.write_text(head + "50,5,bilobed,bilobed,,bilobed,converged\n"
+                            "75,5,flat,bilobed,,bilobed,class changed\n")
+    assert cli._atlas_complete(table)
+    table.write_text(head + "50,5,bilobed,bilobed,,bilobed,converged,one too many\n")
+    assert cli._atlas_complete(table)              # a ragged row does not raise
+    table.write_text("v_imp,theta_imp,shape_class\n50,5,bilobed\n")   # an export: no rungs
+    assert not cli._atlas_complete(table)
+
+
 def test_velocities_and_odds_commands(tmp_path, capsys):
     out = tmp_path / "vel"
     assert cli.main(["velocities", "--synthetic", "e=0.15,i=0.13", "--n-orbits", "40", "--quiet",

@@ -66,9 +66,11 @@ for step in $STEPS; do
       done
       "$PY" "$here/early_stop_study.py" --workspace "$WS" --csv "$here/early_stop.csv" ;;
     grid)
+      # exit 1: some runs failed (named above; their points say so, the tables are written);
+      # the later steps go on, and this script exits 1 at the end. Anything else stops it.
       pyexp atlas run "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
         --workers "$WORKERS" --threads-per-run 1 --workspace "$WS" --quiet "${RESUME[@]}" \
-        --csv "$here/atlas.csv" ;;
+        --csv "$here/atlas.csv" || { rc=$?; [ "$rc" -eq 1 ] || exit "$rc"; failed_runs=1; } ;;
     full)
       pyexp run --v-imp 200 --theta 15 --n 100000 "${SCHEME[@]}" \
         --set output.snapshot_times=[0,2000,6000,20000,30000,50000] \
@@ -109,3 +111,7 @@ for step in $STEPS; do
     *) echo "unknown step $step" >&2; exit 2 ;;
   esac
 done
+if [ -n "${failed_runs:-}" ]; then
+  echo "make_atlas.sh: some grid runs failed (above, and in atlas.csv's reasons); run again to retry" >&2
+  exit 1
+fi
