@@ -1,0 +1,38 @@
+"""analysis/atlas/make_atlas.sh's control flow, with a stand-in for the Python it calls (its
+``PY``): failed grid runs (``pyexp atlas run`` exit 1) let the later steps go on and make the
+script exit 1 at the end; any other failure stops it at once."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parent.parent / "analysis" / "atlas" / "make_atlas.sh"
+
+
+def _run(tmp_path, atlas_run_exit: int):
+    log = tmp_path / "calls.log"
+    stub = tmp_path / "python"
+    # every call is logged; `-m pyexp atlas run` exits as asked, everything else succeeds
+    stub.write_text("#!/usr/bin/env bash\n"
+                    f'echo "$*" >> "{log}"\n'
+                    f'if [ "$3" = atlas ] && [ "$4" = run ]; then exit {atlas_run_exit}; fi\n'
+                    "exit 0\n")
+    stub.chmod(0o755)
+    env = dict(os.environ, PY=str(stub), STEPS="grid products", PYEXP_WORKSPACE=str(tmp_path / "ws"))
+    done = subprocess.run(["bash", str(SCRIPT)], env=env, capture_output=True, text=True,
+                          timeout=60)
+    calls = log.read_text().splitlines() if log.exists() else []
+    return done, calls
+
+
+@pytest.mark.parametrize("exit_code, steps_after, final", [(0, True, 0), (1, True, 1), (2, False, 2)])
+def test_failed_grid_runs_let_the_later_steps_go_on(tmp_path, exit_code, steps_after, final):
+    done, calls = _run(tmp_path, exit_code)
+    assert done.returncode == final, done.stderr
+    assert calls[0].startswith("-m pyexp atlas run") and "--budget-hours 48" in calls[0]
+    assert any(c.startswith("-m pyexp atlas status") for c in calls) == steps_after
+    assert ("some grid runs failed" in done.stderr) == (exit_code == 1)
