@@ -5,6 +5,7 @@ script exit 1 at the end; any other failure stops it at once."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -14,6 +15,11 @@ SCRIPT = Path(__file__).resolve().parent.parent / "analysis" / "atlas" / "make_a
 
 
 def _run(tmp_path, atlas_run_exit: int):
+    # a copy in its own tree: the script writes its products beside itself, and the
+    # repository's must not be touched (the stand-in prints nothing into them)
+    script = tmp_path / "analysis" / "atlas" / "make_atlas.sh"
+    script.parent.mkdir(parents=True)
+    shutil.copy2(SCRIPT, script)
     log = tmp_path / "calls.log"
     stub = tmp_path / "python"
     # every call is logged; `-m pyexp atlas run` exits as asked, everything else succeeds
@@ -23,16 +29,18 @@ def _run(tmp_path, atlas_run_exit: int):
                     "exit 0\n")
     stub.chmod(0o755)
     env = dict(os.environ, PY=str(stub), STEPS="grid products", PYEXP_WORKSPACE=str(tmp_path / "ws"))
-    done = subprocess.run(["bash", str(SCRIPT)], env=env, capture_output=True, text=True,
+    done = subprocess.run(["bash", str(script)], env=env, capture_output=True, text=True,
                           timeout=60)
     calls = log.read_text().splitlines() if log.exists() else []
-    return done, calls
+    return done, calls, script
 
 
 @pytest.mark.parametrize("exit_code, steps_after, final", [(0, True, 0), (1, True, 1), (2, False, 2)])
 def test_failed_grid_runs_let_the_later_steps_go_on(tmp_path, exit_code, steps_after, final):
-    done, calls = _run(tmp_path, exit_code)
+    done, calls, script = _run(tmp_path, exit_code)
     assert done.returncode == final, done.stderr
     assert calls[0].startswith("-m pyexp atlas run") and "--budget-hours 48" in calls[0]
     assert any(c.startswith("-m pyexp atlas status") for c in calls) == steps_after
     assert ("some grid runs failed" in done.stderr) == (exit_code == 1)
+    # the products went beside the copy
+    assert (script.parent / "resolution_200_15.txt").exists() == steps_after
