@@ -125,6 +125,7 @@ class PointStatus:
     next_n: int | None = None
     near: list = field(default_factory=list)
     failed: dict = field(default_factory=dict)   # {N: why} of the runs that failed at a rung it wants
+    budget_stopped_n: int | None = None          # the rung it wanted when the budget ran out
 
     @property
     def finest_n(self) -> int | None:
@@ -243,7 +244,7 @@ def status(base: cfg.RunConfig, catalogue_rows, v_imps=STUDY_V_IMPS, thetas=STUD
                         and not _started(p.run_ids[p.next_n], catalogue_rows, workspace)):
                     p.reason += (f"; refinement budget of {budget_s / 3600:g} h spent "
                                  f"({spent / 3600:.1f} h) before N = {p.next_n}")
-                    p.next_n = None
+                    p.budget_stopped_n, p.next_n = p.next_n, None
     return points
 
 
@@ -455,7 +456,7 @@ def _wanted(point: PointStatus, ladder) -> tuple:
 def status_rows(points, ladder=LADDER, v_esc: float | None = None) -> list:
     """One flat row per point (for CSV / JSON / pandas): class, M_lr / M_target, b/a, c/a and
     run id at each N, the finest N, its class, converged, near (the thresholds within the
-    margins at the finest N) and the reason."""
+    margins at the finest N), the next N, the N the budget stopped it before, and the reason."""
     rows = []
     for p in points:
         row = {"v_imp": p.v_imp, "theta_imp": p.theta_imp}
@@ -468,7 +469,8 @@ def status_rows(points, ladder=LADDER, v_esc: float | None = None) -> list:
                 row[f"{key}_{n}"] = o.get(key)
             row[f"run_id_{n}"] = p.run_ids.get(n)
         row.update(finest_n=p.finest_n, best_class=p.best_class, converged=p.converged,
-                   near="; ".join(p.near), next_n=p.next_n, reason=p.reason)
+                   near="; ".join(p.near), next_n=p.next_n, budget_stopped_n=p.budget_stopped_n,
+                   reason=p.reason)
         rows.append(row)
     return rows
 

@@ -350,8 +350,11 @@ def test_a_round_starts_only_the_refinement_runs_the_budget_pays_for(tmp_path, m
     rows = atlas._catalogue_rows(tmp_path)
     assert sum(p.next_n == 8000 for p in atlas.status(cfg.RunConfig(), rows, (100.0, 200.0),
                                                       (15.0, 30.0))) == 2
-    assert all(p.next_n is None for p in atlas.status(cfg.RunConfig(), rows, (100.0, 200.0),
-                                                      (15.0, 30.0), budget_s=150.0))
+    later = atlas.status(cfg.RunConfig(), rows, (100.0, 200.0), (15.0, 30.0), budget_s=150.0)
+    assert all(p.next_n is None for p in later)
+    # the table says which rung the budget stopped (readme_tables counts those as needing it)
+    table = atlas.status_rows(later)
+    assert sorted(r["budget_stopped_n"] or 0 for r in table) == [0, 0, 8000, 8000]
     costs = atlas.run_costs(points)
     assert costs[8000] == 100.0 and costs[16000] == pytest.approx(100.0 * 2 ** (4 / 3))
 

@@ -69,8 +69,8 @@ def test_a_refinement_rung_counts_the_points_that_need_it_and_the_budget_is_stat
             {"class_2000": "flat", "run_id_2000": "g", "class_4000": "flat", "run_id_4000": "h",
              "class_8000": "", "run_id_8000": "i", "next_n": "", "best_class": "flat"},
             {"class_2000": "flat", "run_id_2000": "j", "class_4000": "bilobed", "run_id_4000": "k",
-             "class_8000": "", "run_id_8000": "l", "next_n": "", "best_class": "bilobed",
-             "reason": "class changed; refinement budget of 48 h spent (48.2 h) before N = 8000"}]
+             "class_8000": "", "run_id_8000": "l", "next_n": "", "budget_stopped_n": "8000",
+             "best_class": "bilobed"}]
     runs = [{"run_id": k, "wall_seconds": 60.0} for k in "abdeghjk"] + [{"run_id": "c", "wall_seconds": 1800.0}]
     text = readme_tables.summary(rows, [], runs, ladder=(2000, 4000, 8000), budget=(48 * 3600.0, 5400.0))
     lines = text.splitlines()

@@ -101,10 +101,9 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None,
         if n in tuple(ladder)[:2]:
             of = f"{done} of {len(atlas_rows)}"
         else:       # a refinement rung is run only where a point needs it (or needed it
-            # when the budget ran out: its reason says so)
-            wanting = sum(1 for r in atlas_rows if str(r.get("next_n") or "") == str(n)
-                          or ("budget" in (r.get("reason") or "")
-                              and f"before N = {n}" in r["reason"]))
+            # when the budget ran out)
+            wanting = sum(1 for r in atlas_rows
+                          if str(n) in (str(r.get("next_n") or ""), str(r.get("budget_stopped_n") or "")))
             of = f"{done} of the {done + wanting} that need it so far"
         lines.append(f"| {n} | {of} | {_hours(sum(walls))} | {spread} |")
     full = [r for r in runs if r.get("n_requested") == FULL_N and r.get("v_imp") == FULL_V_IMP
