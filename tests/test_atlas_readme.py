@@ -111,3 +111,35 @@ def test_early_stop_summary_counts_passes_savings_and_worst_misses():
     assert "| loose | 1 of 2 | 60 % | 4.6 % | 0.020 |" in text
     assert "| tight | 2 of 3 | 7 % | 10.0 % | 0.000 (1 without axes at one end) |" in text
     assert "No run" in readme_tables.early_stop_summary([])
+
+
+def test_conservation_summary_states_the_budget_and_whether_the_drift_moved_the_shapes():
+    def row(rid, theta, own, status="done", p=1e-4, e=0.006, l=0.007):
+        return {"run_id": rid, "v_imp": "100", "theta_imp": str(theta), "n_particles": "2000",
+                "status": status, "mass_change": "0.0", "momentum_change": str(p),
+                "angular_momentum_change": str(l), "angular_momentum_change_of_l0": str(own),
+                "energy_change": str(e)}
+    rows = [row("a", 5, 0.5, p=2e-3), row("b", 15, -0.2), row("c", 45, 0.05, e=-0.013, l=0.028),
+            row("d", 10, 0.3, status="running"), row("e", 20, "")]
+    outcomes = {
+        "a": [{"t": 5e3, "b_a": 0.1, "c_a": 0.1, "shape_class": "elongated"},
+              {"t": 2.1e4, "b_a": 0.800, "c_a": 0.500, "shape_class": "flat"},
+              {"t": 1e5, "b_a": 0.807, "c_a": 0.512, "shape_class": "flat"}],
+        "b": [{"t": 1.9e4, "b_a": 0.69, "c_a": 0.68, "shape_class": "bilobed"},
+              {"t": 1e5, "b_a": 0.704, "c_a": 0.681, "shape_class": "spherical"}],
+        "d": [{"t": 2e4, "b_a": 0.1, "c_a": 0.1, "shape_class": "flat"},
+              {"t": 3e4, "b_a": 0.9, "c_a": 0.9, "shape_class": "spherical"}]}
+    text = readme_tables.conservation_summary(rows, lambda rid: outcomes.get(rid, []))
+    assert "Over the 5 runs of the workspace (4 finished)" in text
+    assert "- momentum: median 1.0e-04, worst 2.0e-03 (100 m/s, 5 deg, N = 2000) of M_imp v_imp;" in text
+    assert "- energy: median 0.6 %, worst 1.3 % (100 m/s, 45 deg, N = 2000)" in text
+    # the blank value (run e) is not a zero: the median is over a, b, c, d
+    assert "of the run's own initial |L|: median 25.0 %, worst 50.0 % (100 m/s, 5 deg" in text
+    assert "- 3 runs drifted by more than 10 % of their own |L|, all at theta_imp = 5-15 deg." in text
+    # d is not finished, so only a and b are compared, each from its outcome nearest 2e4 s
+    assert ("In the 2 of them that finished, from the outcome nearest 2e+04 s to the last, b/a "
+            "moved by at most 0.014 and c/a by at most 0.012; 1 changed class "
+            "(100 m/s, 15 deg, N = 2000: bilobed -> spherical).") in text
+    quiet = readme_tables.conservation_summary([row("c", 45, 0.05)], lambda rid: [])
+    assert "No run's angular momentum drifted by more than 10 % of its own." in quiet
+    assert "No run" in readme_tables.conservation_summary([], lambda rid: [])

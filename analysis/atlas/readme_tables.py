@@ -10,7 +10,9 @@ since the first atlas) is written between marker lines
 
 so that the text and the numbers cannot drift apart. Sections: ``summary`` (progress, wall
 times, classes, changes), ``points`` (the per-point table of ``pyexp atlas status
---markdown``) and ``earlystop`` (the stop criteria replayed on every run done). Run by step ``products`` of make_atlas.sh:
+--markdown``), ``earlystop`` (the stop criteria replayed on every run done) and
+``conservation`` (each run's conservation budget, and whether the angular-momentum drift moved
+the shapes). Run by step ``products`` of make_atlas.sh:
 
     .venv/bin/python analysis/atlas/readme_tables.py --workspace runs/atlas
 """
@@ -176,6 +178,84 @@ def early_stop_summary(rows) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the drift of angular momentum, as a fraction of the run's own initial |L|, past which a run's
+#: shapes are checked for its effect (as analysis/conservation_report.py's
+#: OWN_ANGULAR_MOMENTUM_LIMIT, which lists those runs)
+SPIN_DRIFT_LIMIT = 0.1
+#: the time from which a drifting run's shape is compared with its last (1e5 s): the first
+#: ~12 t_acc, by which the collision is over and most of the drift is still to come (it grows
+#: linearly in time in a settled remnant), so what moves after it bounds what the drift did,
+#: together with any late reaccumulation
+SETTLED_T = 2e4
+
+
+def _where(row) -> str:
+    return f"{float(row['v_imp']):g} m/s, {float(row['theta_imp']):g} deg, N = {row['n_particles']}"
+
+
+def conservation_summary(rows, outcomes_of) -> str:
+    """The ``conservation`` section: over the rows of conservation.csv
+    (analysis/conservation_report.py), the median and worst change of mass, momentum, energy
+    and angular momentum, the runs whose angular momentum drifted by more than
+    SPIN_DRIFT_LIMIT of their own, and, for those that finished, how far b/a, c/a and the
+    class moved from the outcome nearest SETTLED_T to their last (``outcomes_of(run_id)``:
+    the run's outcome rows, ``t``, ``b_a``, ``c_a``, ``shape_class``, in time order)."""
+    def values(key):
+        return [(abs(v), r) for r in rows if (v := _num(r.get(key))) is not None]
+
+    def spread(key, fmt):
+        pairs = values(key)
+        if not pairs:
+            return "-"
+        worst, at = max(pairs, key=lambda p: p[0])
+        return (f"median {fmt(statistics.median(v for v, _ in pairs))}, worst {fmt(worst)} "
+                f"({_where(at)})")
+
+    if not rows:
+        return "No run has a conservation log yet.\n"
+    done = [r for r in rows if r.get("status") == "done"]
+    sci, pct = (lambda v: f"{v:.1e}"), (lambda v: f"{100 * v:.1f} %")
+    mass = max((v for v, _ in values("mass_change")), default=0.0)
+    lines = [f"Over the {len(rows)} runs of the workspace ({len(done)} finished), from the first "
+             "logged step to the last (`conservation.txt`):", "",
+             f"- mass: worst change {sci(mass)} of the total;",
+             f"- momentum: {spread('momentum_change', sci)} of M_imp v_imp;",
+             f"- energy: {spread('energy_change', pct)} of the impact's kinetic energy in the "
+             "centre-of-mass frame;",
+             f"- angular momentum: {spread('angular_momentum_change', pct)} of M_imp v_imp "
+             f"(R_t + R_i); of the run's own initial |L|: {spread('angular_momentum_change_of_l0', pct)}."]
+    drifting = [r for v, r in values("angular_momentum_change_of_l0") if v > SPIN_DRIFT_LIMIT]
+    if not drifting:
+        lines.append(f"- No run's angular momentum drifted by more than "
+                     f"{100 * SPIN_DRIFT_LIMIT:.0f} % of its own.")
+        return "\n".join(lines) + "\n"
+    angles = sorted({float(r["theta_imp"]) for r in drifting})
+    lines.append(f"- {len(drifting)} runs drifted by more than {100 * SPIN_DRIFT_LIMIT:.0f} % of "
+                 f"their own |L|, all at theta_imp = {angles[0]:g}-{angles[-1]:g} deg.")
+    moves, changed, compared = [], [], 0
+    for r in drifting:
+        if r.get("status") != "done":
+            continue
+        outcomes = [o for o in outcomes_of(r["run_id"]) if o.get("b_a") is not None]
+        if len(outcomes) < 2:
+            continue
+        settled = min(outcomes, key=lambda o: abs(o["t"] - SETTLED_T))
+        last = outcomes[-1]
+        if last["t"] <= settled["t"]:
+            continue
+        compared += 1
+        moves.append((abs(last["b_a"] - settled["b_a"]), abs(last["c_a"] - settled["c_a"])))
+        if last["shape_class"] != settled["shape_class"]:
+            changed.append(f"{_where(r)}: {settled['shape_class']} -> {last['shape_class']}")
+    if compared:
+        lines.append(f"- In the {compared} of them that finished, from the outcome nearest "
+                     f"{SETTLED_T:.0e} s to the last, b/a moved by at most "
+                     f"{max(m[0] for m in moves):.3f} and c/a by at most {max(m[1] for m in moves):.3f}; "
+                     + (f"{len(changed)} changed class ({'; '.join(changed)})." if changed
+                        else "no class changed."))
+    return "\n".join(lines) + "\n"
+
+
 def _read(path):
     path = Path(path)
     if not path.exists():
@@ -195,6 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=str(HERE / "atlas.toml"),
                     help="the atlas's run settings (as for `pyexp atlas status`)")
     ap.add_argument("--early-stop", dest="early_stop", default=str(HERE / "early_stop.csv"))
+    ap.add_argument("--conservation", default=str(HERE / "conservation.csv"),
+                    help="each run's conservation budget (analysis/conservation_report.py --csv)")
     ap.add_argument("--ladder", default=",".join(map(str, LADDER)),
                     help="the atlas's particle numbers, coarsest first (as for `pyexp atlas`)")
     ap.add_argument("--budget-hours", dest="budget_hours", type=float, default=None,
@@ -222,8 +304,16 @@ def main(argv=None) -> int:
     cat = Catalogue(db, readonly=True)
     try:
         runs = cat.final_table()
+        outcome_rows = cat.query("SELECT run_id, t, b_a, c_a, shape_class FROM outcomes ORDER BY t")
     finally:
         cat.close()
+    by_run = {}
+    for o in outcome_rows:
+        by_run.setdefault(o["run_id"], []).append(o)
+
+    def outcomes_of(run_id):
+        return by_run.get(run_id, [])
+
     for row in runs:      # the final table leaves run_dir empty; a run's directory is its id
         if not row.get("run_dir") and row.get("run_id"):
             row["run_dir"] = str(Path(args.workspace) / row["run_id"])
@@ -239,6 +329,8 @@ def main(argv=None) -> int:
                                                ladder, remaining, budget))
         text = splice(text, "points", Path(args.points).read_text())
         text = splice(text, "earlystop", early_stop_summary(_read(args.early_stop)))
+        text = splice(text, "conservation", conservation_summary(_read(args.conservation),
+                                                                 outcomes_of))
     except ValueError as exc:
         print(f"readme_tables: {exc}", file=sys.stderr)
         return 2
