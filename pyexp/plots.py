@@ -195,6 +195,33 @@ NO_LCDB_NOTE = (f"No lightcurve bounds: the LCDB table {LCDB_TABLE} was not foun
 _PROJECTIONS = {"x": (1, 2), "y": (0, 2), "z": (0, 1)}
 
 
+#: the colours of the bodies, by BodyIDs (0: the target, 1: the impactor), one colour each so
+#: that the mixing of the two shows; damage and density are continuous scales
+BODY_COLOURS = ("tab:blue", "tab:red")
+BODY_NAMES = ("target", "impactor")
+_COLOUR_LABELS = {"body": "body", "damage": "damage D", "density": "density (kg/m^3)"}
+
+
+def _colour_scale(colour_by) -> dict:
+    """scatter's colour arguments for ``colour_by``."""
+    if colour_by == "body":
+        from matplotlib.colors import ListedColormap  # noqa: PLC0415
+        return {"cmap": ListedColormap(BODY_COLOURS), "vmin": -0.5,
+                "vmax": len(BODY_COLOURS) - 0.5}
+    if colour_by == "damage":
+        return {"cmap": "magma", "vmin": 0.0, "vmax": 1.0}
+    return {"cmap": "viridis"}
+
+
+def _colour_bar(fig, sc, axes, colour_by, **kwargs):
+    """The colour bar of a snapshot figure; for ``body`` one labelled swatch per body."""
+    bar = fig.colorbar(sc, ax=axes, label=_COLOUR_LABELS[colour_by], **kwargs)
+    if colour_by == "body":
+        bar.set_ticks(range(len(BODY_NAMES)), labels=BODY_NAMES)
+        bar.set_label("")
+    return bar
+
+
 def _snapshot_panel(ax, data, colour_by, along, extent=None):
     i, j = _PROJECTIONS[along]
     x = data["Coordinates"] / 1e3
@@ -202,11 +229,9 @@ def _snapshot_panel(ax, data, colour_by, along, extent=None):
     rel = x - centre
     values = {"body": data["BodyIDs"], "damage": data["Damage"],
               "density": data["Densities"]}[colour_by]
-    cmap = {"body": "coolwarm", "damage": "magma", "density": "viridis"}[colour_by]
     order = np.argsort(rel[:, 3 - i - j])          # far particles first
-    sc = ax.scatter(rel[order, i], rel[order, j], c=values[order], s=3, cmap=cmap,
-                    vmin=(0.0 if colour_by != "density" else None),
-                    vmax=(1.0 if colour_by != "density" else None))
+    sc = ax.scatter(rel[order, i], rel[order, j], c=values[order], s=3,
+                    **_colour_scale(colour_by))
     if extent is None:
         extent = float(np.percentile(np.abs(rel[:, [i, j]]), 99)) * 1.2 or 1.0
     ax.set_xlim(-extent, extent)
@@ -284,7 +309,7 @@ def snapshot_figure(snapshot_path, out_path, colour_by="damage", along="z", pdf=
     the impact conditions (``snapshot_title``) and the time."""
     from . import snapshots  # noqa: PLC0415
 
-    if colour_by not in ("body", "damage", "density"):
+    if colour_by not in _COLOUR_LABELS:
         raise ValueError(f"colour_by = {colour_by!r} must be body, damage or density")
     if along not in _PROJECTIONS:
         raise ValueError(f"along = {along!r} must be x, y or z")
@@ -292,8 +317,7 @@ def snapshot_figure(snapshot_path, out_path, colour_by="damage", along="z", pdf=
     data = snapshots.read_snapshot_arrays(snapshot_path)
     fig, ax = plt.subplots(figsize=(6.5, 5.5), constrained_layout=True)
     sc, _ = _snapshot_panel(ax, data, colour_by, along)
-    label = {"body": "body", "damage": "damage D", "density": "density (kg/m^3)"}[colour_by]
-    fig.colorbar(sc, ax=ax, label=label)
+    _colour_bar(fig, sc, ax, colour_by)
     fig.suptitle(snapshot_title(snapshot_path), fontsize=10)
     return _save(fig, plt, out_path, pdf)
 
@@ -305,6 +329,8 @@ def sequence_figure(snapshot_paths, out_path, colour_by="damage", along="z", pdf
     the particles' distances, which at late times is set by the debris."""
     from . import snapshots  # noqa: PLC0415
 
+    if colour_by not in _COLOUR_LABELS:
+        raise ValueError(f"colour_by = {colour_by!r} must be body, damage or density")
     plt = _plt()
     paths = list(snapshot_paths)
     if not paths:
@@ -325,8 +351,7 @@ def sequence_figure(snapshot_paths, out_path, colour_by="damage", along="z", pdf
         sc, _ = _snapshot_panel(ax, d, colour_by, along, extent)
     for ax in list(axes.flat)[len(datas):]:
         ax.axis("off")
-    fig.colorbar(sc, ax=axes, label={"body": "body", "damage": "damage D",
-                                      "density": "density (kg/m^3)"}[colour_by], shrink=0.8)
+    _colour_bar(fig, sc, axes, colour_by, shrink=0.8)
     fig.suptitle(snapshot_title(paths[-1]))
     return _save(fig, plt, out_path, pdf)
 

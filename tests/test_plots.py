@@ -145,6 +145,36 @@ def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch, capsys):
     assert "--extent -1" in capsys.readouterr().err
 
 
+def test_body_colours_are_one_per_body_with_their_names(tmp_path, monkeypatch):
+    from matplotlib.colors import to_rgba
+
+    from pyexp import snapshots
+
+    data = {"Coordinates": np.array([[0.0, 0, 0], [1e3, 0, 0], [2e3, 0, 0], [3e3, 0, 0]]),
+            "Masses": np.ones(4), "BodyIDs": np.array([0, 1, 0, 1]), "Damage": np.zeros(4),
+            "Densities": np.full(4, 2700.0), "Time": 0.0}
+    monkeypatch.setattr(snapshots, "read_snapshot_arrays", lambda path: data)
+    figures, save = [], plots._save
+
+    def keep(fig, plt, out_path, pdf):
+        fig.canvas.draw()
+        figures.append(fig)
+        return save(fig, plt, out_path, pdf)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    plots.sequence_figure(["snap"], tmp_path / "q.png", colour_by="body")
+    plots.snapshot_figure("snap", tmp_path / "s.png", colour_by="body")
+    for fig in figures:
+        panel, bar = fig.axes[0], fig.axes[-1]
+        colours = panel.collections[0].get_facecolors()
+        order = np.argsort(data["Coordinates"][:, 2], kind="stable")   # as drawn, far first
+        expected = [to_rgba(plots.BODY_COLOURS[b]) for b in data["BodyIDs"][order]]
+        assert np.allclose(colours, expected)
+        assert [t.get_text() for t in bar.get_yticklabels()] == ["target", "impactor"]
+    with pytest.raises(ValueError, match="'spin' must be body, damage or density"):
+        plots.sequence_figure(["snap"], tmp_path / "x.png", colour_by="spin")
+
+
 def _titles_of_saved_figures(monkeypatch):
     """The suptitles of the figures plots._save writes from now on (a list that fills)."""
     titles, save = [], plots._save

@@ -78,12 +78,13 @@ for step in $STEPS; do
         --workspace "$WS" --threads "$FULL_THREADS" --quiet "${RESUME[@]}"
       # the study's Fig. 2: the particles on the orbital plane at those times (and at 1e5 s),
       # on one scale, +-300 km about the centre of mass (the bodies start 200 km apart; the
-      # elongated remnant is ~300 km long; escaping debris leaves the frame)
+      # elongated remnant is ~300 km long; escaping debris leaves the frame), coloured by the
+      # body they started in (the damage is 1 everywhere after contact and says nothing)
       rid=$(pyexp catalog --workspace "$WS" query \
             "SELECT run_id FROM runs WHERE n_requested = 100000 AND v_imp = 200 AND theta_imp = 15
              ORDER BY created_at" \
             | tail -n 1 | tr -d ' ')
-      pyexp plot sequence --workspace "$WS" --run "$rid" --color damage --axis z --extent 300 \
+      pyexp plot sequence --workspace "$WS" --run "$rid" --color body --axis z --extent 300 \
         --out "$here/fig2_200_15_n100000.png" ;;
     products)
       pyexp atlas status "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
