@@ -15,9 +15,10 @@
 #              ~5 min each on one thread; `early_stop_study.py` replays stop criteria on them
 #   grid       `pyexp atlas run`: all 135 points at 2000 and 4000 particles, then refinement at
 #              8000 and 16000 of every point whose class moved or lies near a threshold of
-#              Table 1 (pyexp.atlas). Measured at 2000: 2-7 min a run (median 4) on one
-#              thread of this machine shared with another run, ~9 h for the 135; 4000: ~9 min
-#              a run by N^(4/3), ~20 h; 8000 and 16 000: ~25 and ~60 min a run. No refinement
+#              Table 1 (pyexp.atlas). Measured on one thread of this machine shared with
+#              another run: 2000, 2-7 min a run (median 3), 7.8 h for the 135; 4000, 6-8 min
+#              a run, ~15 h for the 135; 8000 and 16 000, estimated from those by N^(4/3)
+#              (`pyexp atlas status`): ~16 and ~40 min a run. No refinement
 #              run starts once the refinement runs have recorded BUDGET_HOURS of wall time in
 #              all, finished or not (over every call: it survives kills and sessions), and a
 #              round starts only the new runs the rest pays for at their estimated cost.
@@ -26,8 +27,8 @@
 #              snapshots at the times of the study's Fig. 2, and the time step over the
 #              particles with neighbours (numerics.cfl_particles=interacting: with the paper's
 #              rule, one escaped particle at its frozen density of 45 kg/m^3 held dt at 0.09 s
-#              from 9.3e3 s on; docs/performance.md). Measured: 3-5 steps/s on one shared
-#              thread at dt ~ 0.24 s: ~22 h on one thread (FULL_THREADS=1 beside one grid
+#              from 9.3e3 s on; docs/performance.md). Measured: ~5 steps/s on one shared
+#              thread at dt ~ 0.24 s: ~24 h on one thread (FULL_THREADS=1 beside one grid
 #              worker, as it was run), less on two
 #   products   tables and figures from the catalogue (minutes)
 set -euo pipefail
@@ -45,7 +46,7 @@ pyexp() { "$PY" -m pyexp "$@"; }
 # Every run: equal-mass bodies (the default), to 1e5 s as in the study, with the late-phase
 # softer material once fragmentation has ended (validated: `pyexp verify --only late_phase`).
 # The early stop does NOT stop these runs. On the six points of step earlystop the default
-# criterion missed M_lr at 1e5 s by up to 4.6 % (a fragment that returns after 9e4 s), and the
+# criterion missed M_lr at 1e5 s by up to 15 % (4.6 % where a fragment returns at 8.7e4 s), and the
 # one criterion that kept all six within 0.5 % and 0.01 (0.1 %, 0.005 over 20 t_acc, from 30
 # t_acc on) would have saved 18 % of the simulated time (early_stop.csv, README.md). It is
 # enabled only to measure the outcome at each of its checks (every t_acc from contact), and
