@@ -22,6 +22,7 @@ import argparse
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
 #: flag limits: mass is conserved to round-off; momentum to the tree's force errors
@@ -109,7 +110,8 @@ def main():
                 if r[key] is not None and abs(r[key]) > limit:
                     print(f"{'':>32}over {limit:g}: {r['run_id']} ({r['v_imp']:g} m/s, "
                           f"{r['theta_imp']:g} deg): {r[key]:.2e}")
-    print(f"{len(reports)} runs" + (f"; table in {Path(args.csv).resolve()}" if args.csv else ""))
+    # relative to the working folder, so that the report (conservation.txt) names no machine's path
+    print(f"{len(reports)} runs" + (f"; table in {os.path.relpath(args.csv)}" if args.csv else ""))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """Figures from a small catalogue made by the test: non-blank images."""
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -297,6 +299,15 @@ def test_conservation_report_measures_the_drifts_it_is_given(tmp_path):
     assert r["angular_momentum_change_of_l0"] == pytest.approx(1e-3 * l_scale / 1e24)
     assert r["energy_change"] == pytest.approx(-0.02)
     assert report(tmp_path / "missing") is None
+    # the report names its table relative to the working folder (it is committed as
+    # conservation.txt, which must not carry one machine's path)
+    (tmp_path / "out").mkdir()
+    done = subprocess.run([sys.executable, str(script), "--workspace", str(tmp_path),
+                           "--csv", str(tmp_path / "out" / "c.csv")], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == f"1 runs; table in {Path('out', 'c.csv')}"
+    assert (tmp_path / "out" / "c.csv").read_text().startswith("run_id,")
 
 
 def test_compare_and_stats_use_the_installed_shape_table_from_any_folder(tmp_path, monkeypatch, capsys):
