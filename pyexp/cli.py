@@ -244,6 +244,37 @@ def _fail_input(message: str) -> int:
     return 2
 
 
+def _check_output(flag: str, path, folder: bool = False) -> None:
+    """ConfigError naming ``flag`` and ``path`` where the output cannot be written there, checked
+    before any compute: a file's path that is a folder, a folder's path that is a file, or a
+    path below a file or below a folder this process may not write in (folders still missing
+    are made when the output is written)."""
+    from .config import ConfigError
+
+    if path is None:
+        return
+    p = Path(path)
+    if folder and p.exists() and not p.is_dir():
+        raise ConfigError(f"{flag} {path}: is a file, not a folder")
+    if not folder and p.is_dir():
+        raise ConfigError(f"{flag} {path}: is a folder, not a file")
+    probe = p if folder else p.parent
+    while not probe.exists() and probe != probe.parent:      # the nearest existing ancestor
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"{flag} {path}: {probe} is a file, so nothing can be written below it")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag} {path}: the folder {probe} is not writable")
+
+
+def _fail_output(command: str, exc: OSError) -> int:
+    """An output that could not be written after all (disk full, permissions): the message,
+    exit status 1 (what was computed is kept in the workspace)."""
+    print(f"pyexp {command}: cannot write {exc.filename or 'the output'}: "
+          f"{exc.strerror or exc}", file=sys.stderr)
+    return 1
+
+
 _FLAG_FIELDS = {"v_imp": "impact.v_imp", "theta": "impact.theta_imp", "n": "impact.n_total",
                 "seed": "impact.seed", "friction_angle": "impact.friction_angle",
                 "radius": "impact.radius", "material": "impact.material", "t_end": "output.t_end",
@@ -554,9 +585,12 @@ def cmd_observed(args) -> int:
         return _fail_input(f"no manifest.csv in {folder} (give --from DIR: a folder of DAMIT "
                            "text models with a manifest)")
     try:
+        _check_output("--out", args.out)
         n = observed.build_table(folder, args.out)
-    except observed.MeshError as exc:
+    except (observed.MeshError, ValueError) as exc:
         return _fail_input(str(exc))
+    except OSError as exc:
+        return _fail_output("observed", exc)
     print(f"{n} shape models measured (inertia and caliper axes, volume-equivalent diameter); "
           f"table written to {Path(args.out).resolve()}")
     return 0
@@ -570,8 +604,9 @@ def _plot_run(args) -> int:
     if args.extent is not None and not (math.isfinite(args.extent) and args.extent > 0):
         return _fail_input(f"--extent {args.extent} must be a positive number of km")
     try:
+        _check_output("--out", args.out)
         run_dir = rundir.find_run_dir(args.run, _workspace(args))
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, ValueError) as exc:
         return _fail_input(str(exc))
     snaps = rundir.RunDirectory(run_dir).snapshots()
     if not snaps:
@@ -588,6 +623,8 @@ def _plot_run(args) -> int:
                                   extent_km=args.extent)
     except ValueError as exc:
         return _fail_input(str(exc))
+    except OSError as exc:
+        return _fail_output("plot", exc)
     print(f"figure written to {out.resolve()}")
     return 0
 
@@ -627,6 +664,7 @@ def cmd_plot(args) -> int:
     if args.kind in ("snapshot", "sequence"):
         return _plot_run(args)
     try:
+        _check_output("--out", args.out)
         cat = Catalogue(_workspace(args) / "catalog.sqlite", readonly=True)
     except (FileNotFoundError, ValueError) as exc:
         return _fail_input(str(exc))
@@ -639,7 +677,10 @@ def cmd_plot(args) -> int:
         cat.close()
     if not rows:
         return _fail_input("no runs selected")
-    return _plot_catalogue(args, rows, Path(args.out or (_workspace(args) / f"{args.kind}.png")))
+    try:
+        return _plot_catalogue(args, rows, Path(args.out or (_workspace(args) / f"{args.kind}.png")))
+    except OSError as exc:
+        return _fail_output("plot", exc)
 
 
 def cmd_analyse(args) -> int:
@@ -663,6 +704,7 @@ def cmd_qstar(args) -> int:
         if args.threads is not None and args.threads < 1:
             raise cfg.ConfigError(f"--threads {args.threads} must be >= 1")
         base = _config_from_args(args)
+        _check_output("--out", args.out)
         workspace = _workspace(args)
         rundir.check_workspace(workspace)
         qstar.check_arguments(base, args.v_imp, args.theta, args.n_target, args.q_guess,
@@ -709,6 +751,8 @@ def _atlas_grid(args):
                               ("--markdown", args.markdown, ".md")):
         if out and not out.lower().endswith(suffix):
             raise cfg.ConfigError(f"{flag} {out!r} must end in {suffix}")
+        _check_output(flag, out)
+    _check_output("--figures", args.figures, folder=True)
     if args.budget_hours is not None and not args.budget_hours > 0:
         raise cfg.ConfigError(f"--budget-hours {args.budget_hours} must be > 0")
     return v_imps, thetas, ladder
@@ -764,14 +808,17 @@ def cmd_atlas(args) -> int:
     _print_atlas(points, ladder)
     v_esc = _atlas_v_esc(base)
     rows = atlas.status_rows(points, ladder, v_esc)
-    for out in (args.csv, args.json, args.markdown):
-        if out:
-            atlas.write_rows(out, rows, ladder)
-            print(f"  written: {out}")
-    if args.figures:
-        stats, lc = _observed_for_compare()
-        for path in plots.atlas_figures(points, args.figures, v_esc, ladder, stats, lc):
-            print(f"  written: {path}")
+    try:
+        for out in (args.csv, args.json, args.markdown):
+            if out:
+                atlas.write_rows(out, rows, ladder)
+                print(f"  written: {out}")
+        if args.figures:
+            stats, lc = _observed_for_compare()
+            for path in plots.atlas_figures(points, args.figures, v_esc, ladder, stats, lc):
+                print(f"  written: {path}")
+    except OSError as exc:
+        return _fail_output("atlas", exc)
     failed = [(p, n, why) for p in points for n, why in p.failed.items()]
     for p, n, why in failed:
         print(f"pyexp atlas: {p.v_imp:g} m/s, {p.theta_imp:g} deg at N = {n} ({p.run_ids[n]}) "
@@ -937,6 +984,7 @@ def cmd_velocities(args) -> int:
         if args.synthetic is not None:
             velocities.parse_synthetic(args.synthetic)
         _threads(args)
+        _check_output("--out", args.out, folder=True)
         dist = _speeds_of(args, args.synthetic)
     except (ValueError, FileNotFoundError) as exc:
         return _fail_input(str(exc))
@@ -990,6 +1038,7 @@ def cmd_odds(args) -> int:
         for text in populations:
             velocities.parse_synthetic(text)                    # bad input before any compute
         _threads(args)
+        _check_output("--out", args.out, folder=True)
         dists += [_speeds_of(args, text) for text in populations]
     except (ValueError, FileNotFoundError, KeyError) as exc:
         return _fail_input(str(exc))
