@@ -14,7 +14,7 @@ import pytest
 SCRIPT = Path(__file__).resolve().parent.parent / "analysis" / "atlas" / "make_atlas.sh"
 
 
-def _run(tmp_path, atlas_run_exit: int):
+def _run(tmp_path, atlas_run_exit: int, steps: str = "grid products"):
     # a copy in its own tree: the script writes its products beside itself, and the
     # repository's must not be touched (the stand-in prints nothing into them)
     script = tmp_path / "analysis" / "atlas" / "make_atlas.sh"
@@ -28,7 +28,7 @@ def _run(tmp_path, atlas_run_exit: int):
                     f'if [ "$3" = atlas ] && [ "$4" = run ]; then exit {atlas_run_exit}; fi\n'
                     "exit 0\n")
     stub.chmod(0o755)
-    env = dict(os.environ, PY=str(stub), STEPS="grid products", PYEXP_WORKSPACE=str(tmp_path / "ws"))
+    env = dict(os.environ, PY=str(stub), STEPS=steps, PYEXP_WORKSPACE=str(tmp_path / "ws"))
     done = subprocess.run(["bash", str(script)], env=env, capture_output=True, text=True,
                           timeout=60)
     calls = log.read_text().splitlines() if log.exists() else []
@@ -44,3 +44,28 @@ def test_failed_grid_runs_let_the_later_steps_go_on(tmp_path, exit_code, steps_a
     assert ("some grid runs failed" in done.stderr) == (exit_code == 1)
     # the products went beside the copy
     assert (script.parent / "resolution_200_15.txt").exists() == steps_after
+
+
+@pytest.mark.skipif(shutil.which("flock") is None, reason="flock (util-linux) not installed")
+def test_a_step_already_running_on_the_workspace_is_not_started_twice(tmp_path):
+    import fcntl
+
+    lock_path = tmp_path / "ws" / ".make_atlas-grid.lock"
+    lock_path.parent.mkdir()
+    with lock_path.open("w") as held:               # another instance's step grid
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        done, calls, _ = _run(tmp_path, 0)
+        assert done.returncode == 3
+        assert f"step grid is already running on {tmp_path / 'ws'}" in done.stderr
+        assert calls == []                           # nothing started
+        # another step is not held back by it
+        (tmp_path / "analysis").rename(tmp_path / "first")
+        done, calls, _ = _run(tmp_path, 0, steps="products")
+        assert done.returncode == 0, done.stderr
+        assert calls and calls[0].startswith("-m pyexp atlas status")
+    # once the other instance has ended, the step runs
+    shutil.rmtree(tmp_path / "analysis")
+    (tmp_path / "calls.log").unlink()
+    done, calls, _ = _run(tmp_path, 0)
+    assert done.returncode == 0, done.stderr
+    assert calls[0].startswith("-m pyexp atlas run")

@@ -7,7 +7,7 @@
 #
 # Every step resumes: runs are found by their run ids, so a finished run is skipped and an
 # interrupted one resumes from its checkpoint; after a kill (or the end of a session) run the
-# same command again. Workspace: runs/atlas ($PYEXP_WORKSPACE overrides it); products are
+# same command again. A step still running on the workspace is not started twice (exit 3). Workspace: runs/atlas ($PYEXP_WORKSPACE overrides it); products are
 # written to analysis/atlas/.
 #
 # Steps, and their compute on this 2-core machine (measured; README.md has the wall times):
@@ -59,6 +59,16 @@ LADDER="${LADDER:-2000,4000,8000,16000}"
 
 for step in $STEPS; do
   echo "== $step ($(date -u +%FT%TZ))"
+  # one instance of a step per workspace: a second `grid` would find the first one's runs
+  # locked, count them as failed and start the runs after them, on the cores the first uses.
+  # The lock is held by this shell and by the runs it starts (they inherit it), so it lasts
+  # as long as any of them does, and the system drops it when they end, however they end.
+  if command -v flock > /dev/null; then
+    mkdir -p "$WS"
+    exec 9> "$WS/.make_atlas-$step.lock"
+    flock -n 9 || { echo "make_atlas.sh: step $step is already running on $WS (it holds" \
+      "$WS/.make_atlas-$step.lock); let it finish, or stop it first (README.md)" >&2; exit 3; }
+  fi
   case $step in
     earlystop)
       for p in 50:30 100:5 200:5 200:15 300:40 375:15; do
