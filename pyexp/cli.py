@@ -808,6 +808,7 @@ def cmd_atlas(args) -> int:
     _print_atlas(points, ladder)
     v_esc = _atlas_v_esc(base)
     rows = atlas.status_rows(points, ladder, v_esc)
+    unwritten = 0
     try:
         for out in (args.csv, args.json, args.markdown):
             if out:
@@ -818,16 +819,17 @@ def cmd_atlas(args) -> int:
             for path in plots.atlas_figures(points, args.figures, v_esc, ladder, stats, lc):
                 print(f"  written: {path}")
     except OSError as exc:
-        return _fail_output("atlas", exc)
+        unwritten = _fail_output("atlas", exc)       # the failed runs are still named below
     failed = [(p, n, why) for p in points for n, why in p.failed.items()]
     for p, n, why in failed:
         print(f"pyexp atlas: {p.v_imp:g} m/s, {p.theta_imp:g} deg at N = {n} ({p.run_ids[n]}) "
               f"failed: {why}", file=sys.stderr)
     if failed and args.action == "run":
-        print(f"pyexp atlas: {len(failed)} run(s) failed (above); the tables are written; "
-              "`pyexp atlas run` again tries them again", file=sys.stderr)
+        print(f"pyexp atlas: {len(failed)} run(s) failed (above); "
+              + ("the tables are written; " if not unwritten else "")
+              + "`pyexp atlas run` again tries them again", file=sys.stderr)
         return 1
-    return 0
+    return unwritten
 
 
 def _observed_for_compare():

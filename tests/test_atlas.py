@@ -196,6 +196,20 @@ def test_cli_status_and_bad_input(tmp_path, fake_sweep, capsys):
         assert message in capsys.readouterr().err and fake_sweep == []
 
 
+def test_cli_a_table_that_fails_when_written_is_a_message_and_exit_1(tmp_path, fake_sweep,
+                                                                     monkeypatch, capsys):
+    def disk_full(path, rows, ladder):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(atlas, "write_rows", disk_full)
+    out = tmp_path / "a.csv"
+    assert cli.main(["atlas", "run", "--workspace", str(tmp_path), "--v-imp", "100", "--theta",
+                     "15", "--quiet", "--csv", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert f"pyexp atlas: cannot write {out}: No space left on device" in captured.err
+    assert "1 of 1 points converged" in captured.out         # the table was printed all the same
+
+
 # --- the early-stop replay ------------------------------------------------------------------
 
 def test_replay_of_a_run_that_never_stopped_finds_where_the_stop_would_have_been(cache_env, tmp_path):
