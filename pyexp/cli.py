@@ -251,7 +251,7 @@ def _check_output(flag: str, path, folder: bool = False) -> None:
     are made when the output is written)."""
     from .config import ConfigError
 
-    if path is None:
+    if not path:                 # not given (an empty --out means the default too)
         return
     p = Path(path)
     if folder and p.exists() and not p.is_dir():
@@ -267,11 +267,11 @@ def _check_output(flag: str, path, folder: bool = False) -> None:
         raise ConfigError(f"{flag} {path}: the folder {probe} is not writable")
 
 
-def _fail_output(command: str, exc: OSError) -> int:
-    """An output that could not be written after all (disk full, permissions): the message,
-    exit status 1 (what was computed is kept in the workspace)."""
-    print(f"pyexp {command}: cannot write {exc.filename or 'the output'}: "
-          f"{exc.strerror or exc}", file=sys.stderr)
+def _fail_io(command: str, exc: OSError) -> int:
+    """A file that could not be read or written after all (a full disk, a damaged snapshot):
+    the message, exit status 1 (what was computed is kept in the workspace)."""
+    where = f"{exc.filename}: " if exc.filename else ""
+    print(f"pyexp {command}: {where}{exc.strerror or exc}", file=sys.stderr)
     return 1
 
 
@@ -586,11 +586,14 @@ def cmd_observed(args) -> int:
                            "text models with a manifest)")
     try:
         _check_output("--out", args.out)
+    except ValueError as exc:
+        return _fail_input(str(exc))
+    try:
         n = observed.build_table(folder, args.out)
-    except (observed.MeshError, ValueError) as exc:
+    except observed.MeshError as exc:
         return _fail_input(str(exc))
     except OSError as exc:
-        return _fail_output("observed", exc)
+        return _fail_io("observed", exc)
     print(f"{n} shape models measured (inertia and caliper axes, volume-equivalent diameter); "
           f"table written to {Path(args.out).resolve()}")
     return 0
@@ -624,7 +627,7 @@ def _plot_run(args) -> int:
     except ValueError as exc:
         return _fail_input(str(exc))
     except OSError as exc:
-        return _fail_output("plot", exc)
+        return _fail_io("plot", exc)
     print(f"figure written to {out.resolve()}")
     return 0
 
@@ -680,7 +683,7 @@ def cmd_plot(args) -> int:
     try:
         return _plot_catalogue(args, rows, Path(args.out or (_workspace(args) / f"{args.kind}.png")))
     except OSError as exc:
-        return _fail_output("plot", exc)
+        return _fail_io("plot", exc)
 
 
 def cmd_analyse(args) -> int:
@@ -723,7 +726,12 @@ def cmd_qstar(args) -> int:
     except RuntimeError as exc:
         print(f"pyexp qstar: {exc}", file=sys.stderr)
         return 1
-    qstar.write_result(result, out)
+    except OSError as exc:         # the search's JSON, written after every run (its runs are kept)
+        return _fail_io("qstar", exc)
+    try:
+        qstar.write_result(result, out)
+    except OSError as exc:
+        return _fail_io("qstar", exc)
     if result.bracketed:
         print(f"Q*_D = {result.q_star:.4g} J/kg (bracket {result.q_star_low:.4g} - "
               f"{result.q_star_high:.4g} J/kg), Q*_RD = {result.q_star_reduced:.4g} J/kg, at "
@@ -819,7 +827,7 @@ def cmd_atlas(args) -> int:
             for path in plots.atlas_figures(points, args.figures, v_esc, ladder, stats, lc):
                 print(f"  written: {path}")
     except OSError as exc:
-        unwritten = _fail_output("atlas", exc)       # the failed runs are still named below
+        unwritten = _fail_io("atlas", exc)       # the failed runs are still named below
     failed = [(p, n, why) for p in points for n, why in p.failed.items()]
     for p, n, why in failed:
         print(f"pyexp atlas: {p.v_imp:g} m/s, {p.theta_imp:g} deg at N = {n} ({p.run_ids[n]}) "
@@ -991,16 +999,19 @@ def cmd_velocities(args) -> int:
     except (ValueError, FileNotFoundError) as exc:
         return _fail_input(str(exc))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     name = f"speeds-{_slug(dist.label)}"
     paths = {ext: out / f"{name}.{ext}" for ext in ("json", "csv", "png")}
-    paths["json"].write_text(json.dumps(dist.as_dict(), indent=1))
-    with paths["csv"].open("w") as f:
-        f.write("u_low_m_s,u_high_m_s,density_s_m\n")
-        for lo, hi, d in zip(dist.edges[:-1], dist.edges[1:], dist.density):
-            f.write(f"{lo:g},{hi:g},{d:.6g}\n")
     v_esc = args.v_esc if args.v_esc is not None else _study_v_esc()
-    plots.speed_figure([dist], paths["png"], v_esc)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        paths["json"].write_text(json.dumps(dist.as_dict(), indent=1))
+        with paths["csv"].open("w") as f:
+            f.write("u_low_m_s,u_high_m_s,density_s_m\n")
+            for lo, hi, d in zip(dist.edges[:-1], dist.edges[1:], dist.density):
+                f.write(f"{lo:g},{hi:g},{d:.6g}\n")
+        plots.speed_figure([dist], paths["png"], v_esc)
+    except OSError as exc:
+        return _fail_io("velocities", exc)
     info = dist.as_dict()
     print(f"population: {dist.label}")
     print(f"pairs: {dist.n_pairs} ({dist.n_crossing} crossing)")
@@ -1057,15 +1068,19 @@ def cmd_odds(args) -> int:
         print(f"{part:28s}" + "".join(f"{r.probabilities.get(part, 0.0):34.3g}" for r in results))
     print(f"{'covered by the atlas':28s}" + "".join(f"{r.covered:34.3g}" for r in results))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "odds.json").write_text(json.dumps([r.as_dict() for r in results], indent=1))
-    with (out / "odds.csv").open("w") as f:
-        f.write("part," + ",".join(f'"{r.label}"' for r in results) + "\n")
-        for part in parts:
-            f.write(f'"{part}",' + ",".join(f"{r.probabilities.get(part, 0.0):.6g}" for r in results) + "\n")
-    plots.odds_figure(results, out / "odds.png")
-    v_edges = odds.cell_edges(sorted({k[0] for k in atlas}))
-    plots.speed_figure(dists, out / "speeds.png", v_esc, (v_edges[0], v_edges[-1]))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "odds.json").write_text(json.dumps([r.as_dict() for r in results], indent=1))
+        with (out / "odds.csv").open("w") as f:
+            f.write("part," + ",".join(f'"{r.label}"' for r in results) + "\n")
+            for part in parts:
+                f.write(f'"{part}",' + ",".join(f"{r.probabilities.get(part, 0.0):.6g}"
+                                                 for r in results) + "\n")
+        plots.odds_figure(results, out / "odds.png")
+        v_edges = odds.cell_edges(sorted({k[0] for k in atlas}))
+        plots.speed_figure(dists, out / "speeds.png", v_esc, (v_edges[0], v_edges[-1]))
+    except OSError as exc:
+        return _fail_io("odds", exc)
     print(f"  written: {out / 'odds.csv'}, odds.json, odds.png, speeds.png")
     return 0
 

@@ -195,8 +195,9 @@ NO_LCDB_NOTE = (f"No lightcurve bounds: the LCDB table {LCDB_TABLE} was not foun
 _PROJECTIONS = {"x": (1, 2), "y": (0, 2), "z": (0, 1)}
 
 
-#: the colours of the bodies, by BodyIDs (0: the target, 1: the impactor), one colour each so
-#: that the mixing of the two shows; damage and density are continuous scales
+#: the colours of the bodies, by BodyIDs (0: the target, 1: the impactor; the impact set-up
+#: makes two bodies, pyexp.ic.impact), one colour each so that the mixing of the two shows;
+#: damage and density are continuous scales
 BODY_COLOURS = ("tab:blue", "tab:red")
 BODY_NAMES = ("target", "impactor")
 _COLOUR_LABELS = {"body": "body", "damage": "damage D", "density": "density (kg/m^3)"}
@@ -215,10 +216,10 @@ def _colour_scale(colour_by) -> dict:
 
 def _colour_bar(fig, sc, axes, colour_by, **kwargs):
     """The colour bar of a snapshot figure; for ``body`` one labelled swatch per body."""
-    bar = fig.colorbar(sc, ax=axes, label=_COLOUR_LABELS[colour_by], **kwargs)
-    if colour_by == "body":
-        bar.set_ticks(range(len(BODY_NAMES)), labels=BODY_NAMES)
-        bar.set_label("")
+    if colour_by != "body":
+        return fig.colorbar(sc, ax=axes, label=_COLOUR_LABELS[colour_by], **kwargs)
+    bar = fig.colorbar(sc, ax=axes, **kwargs)
+    bar.set_ticks(range(len(BODY_NAMES)), labels=BODY_NAMES)
     return bar
 
 

@@ -206,7 +206,7 @@ def test_cli_a_table_that_fails_when_written_is_a_message_and_exit_1(tmp_path, f
     assert cli.main(["atlas", "run", "--workspace", str(tmp_path), "--v-imp", "100", "--theta",
                      "15", "--quiet", "--csv", str(out)]) == 1
     captured = capsys.readouterr()
-    assert f"pyexp atlas: cannot write {out}: No space left on device" in captured.err
+    assert f"pyexp atlas: {out}: No space left on device" in captured.err
     assert "1 of 1 points converged" in captured.out         # the table was printed all the same
 
 

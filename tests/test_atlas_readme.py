@@ -137,9 +137,23 @@ def test_conservation_summary_states_the_budget_and_whether_the_drift_moved_the_
     assert "of the run's own initial |L|: median 25.0 %, worst 50.0 % (100 m/s, 5 deg" in text
     assert "- 3 runs drifted by more than 10 % of their own |L|, all at theta_imp = 5-15 deg." in text
     # d is not finished, so only a and b are compared, each from its outcome nearest 2e4 s
-    assert ("In the 2 of them that finished, from the outcome nearest 2e+04 s to the last, b/a "
-            "moved by at most 0.014 and c/a by at most 0.012; 1 changed class "
-            "(100 m/s, 15 deg, N = 2000: bilobed -> spherical).") in text
+    assert ("In the 2 of them that finished, from the outcome nearest 2e+04 s (at "
+            "1.9e+04-2.1e+04 s) to the last, b/a moved by at most 0.014 and c/a by at most "
+            "0.012; 1 changed class (100 m/s, 15 deg, N = 2000: bilobed -> spherical).") in text
     quiet = readme_tables.conservation_summary([row("c", 45, 0.05)], lambda rid: [])
+    assert "Over the 1 run of the workspace (1 finished)" in quiet
     assert "No run's angular momentum drifted by more than 10 % of its own." in quiet
     assert "No run" in readme_tables.conservation_summary([], lambda rid: [])
+    # an outcome without c/a (a remnant too small for axes) is not compared, and no traceback
+    lone = {"a": outcomes["a"][:2] + [dict(outcomes["a"][2], c_a=None)]}
+    text = readme_tables.conservation_summary([row("a", 5, 0.5)], lambda rid: lone.get(rid, []))
+    assert "- 1 run drifted by more than 10 % of its own |L|, at theta_imp = 5 deg." in text
+    assert "In the" not in text          # its last outcome with axes is the one nearest 2e4 s
+
+
+def test_the_drift_limit_is_the_conservation_report_s():
+    script = SCRIPT.parents[1] / "conservation_report.py"
+    spec = importlib.util.spec_from_file_location("conservation_report", script)
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    assert readme_tables.SPIN_DRIFT_LIMIT == report.OWN_ANGULAR_MOMENTUM_LIMIT

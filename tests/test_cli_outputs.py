@@ -70,8 +70,24 @@ def test_an_output_that_fails_when_written_is_a_message_and_exit_1(tmp_path, mon
 
     monkeypatch.setattr(observed, "build_table", disk_full)
     assert cli.main(["observed", "build", "--from", str(shapes), "--out", str(out)]) == 1
-    assert (f"pyexp observed: cannot write {out}: No space left on device"
-            in capsys.readouterr().err)
+    assert f"pyexp observed: {out}: No space left on device" in capsys.readouterr().err
+
+
+def test_a_figure_that_fails_after_the_compute_is_a_message_and_exit_1(tmp_path, monkeypatch,
+                                                                      capsys):
+    from pyexp import plots
+
+    def disk_full(dists, path, *args, **kwargs):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(plots, "speed_figure", disk_full)
+    out = tmp_path / "v"
+    assert cli.main(["velocities", "--synthetic", "e=0.1,i=0.1", "--n-orbits", "20", "--quiet",
+                     "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "pyexp velocities: " in err and ".png: No space left on device" in err
+    assert "Traceback" not in err
+    assert list(out.glob("speeds-*.csv"))            # what was written before it is kept
 
 
 def test_a_writable_output_passes_the_check(tmp_path):

@@ -61,13 +61,17 @@ for step in $STEPS; do
   echo "== $step ($(date -u +%FT%TZ))"
   # one instance of a step per workspace: a second `grid` would find the first one's runs
   # locked, count them as failed and start the runs after them, on the cores the first uses.
-  # The lock is held by this shell and by the runs it starts (they inherit it), so it lasts
-  # as long as any of them does, and the system drops it when they end, however they end.
+  # The lock is held by this shell and the pyexp processes it starts (they inherit the file
+  # descriptor), and the system drops it when they end, however they end. The sweep's worker
+  # processes do not inherit it: a worker whose client was killed keeps its run for up to
+  # sweep.ORPHAN_GRACE_S while it checkpoints, and a restart within that time counts that
+  # run as failed once (the next call runs it). Without flock (util-linux) there is no lock.
   if command -v flock > /dev/null; then
     mkdir -p "$WS"
-    exec 9> "$WS/.make_atlas-$step.lock"
-    flock -n 9 || { echo "make_atlas.sh: step $step is already running on $WS (it holds" \
-      "$WS/.make_atlas-$step.lock); let it finish, or stop it first (README.md)" >&2; exit 3; }
+    lock="$WS/.make_atlas-$step.lock"
+    exec 9> "$lock"
+    flock -n 9 || { echo "make_atlas.sh: step $step is already running on $WS: a process" \
+      "holds $lock (\`fuser -v $lock\` names it); let it finish, or stop it first" >&2; exit 3; }
   fi
   case $step in
     earlystop)

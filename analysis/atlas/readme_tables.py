@@ -216,7 +216,8 @@ def conservation_summary(rows, outcomes_of) -> str:
     done = [r for r in rows if r.get("status") == "done"]
     sci, pct = (lambda v: f"{v:.1e}"), (lambda v: f"{100 * v:.1f} %")
     mass = max((v for v, _ in values("mass_change")), default=0.0)
-    lines = [f"Over the {len(rows)} runs of the workspace ({len(done)} finished), from the first "
+    lines = [f"Over the {len(rows)} run{'s' if len(rows) > 1 else ''} of the workspace "
+             f"({len(done)} finished), from the first "
              "logged step to the last (`conservation.txt`):", "",
              f"- mass: worst change {sci(mass)} of the total;",
              f"- momentum: {spread('momentum_change', sci)} of M_imp v_imp;",
@@ -230,13 +231,16 @@ def conservation_summary(rows, outcomes_of) -> str:
                      f"{100 * SPIN_DRIFT_LIMIT:.0f} % of its own.")
         return "\n".join(lines) + "\n"
     angles = sorted({float(r["theta_imp"]) for r in drifting})
-    lines.append(f"- {len(drifting)} runs drifted by more than {100 * SPIN_DRIFT_LIMIT:.0f} % of "
-                 f"their own |L|, all at theta_imp = {angles[0]:g}-{angles[-1]:g} deg.")
-    moves, changed, compared = [], [], 0
+    span = f"{angles[0]:g}" + (f"-{angles[-1]:g}" if len(angles) > 1 else "")
+    lines.append(f"- {len(drifting)} run{'s' if len(drifting) > 1 else ''} drifted by more than "
+                 f"{100 * SPIN_DRIFT_LIMIT:.0f} % of {'their' if len(drifting) > 1 else 'its'} own |L|, "
+                 f"{'all ' if len(drifting) > 1 else ''}at theta_imp = {span} deg.")
+    moves, changed, compared, times = [], [], 0, []
     for r in drifting:
         if r.get("status") != "done":
             continue
-        outcomes = [o for o in outcomes_of(r["run_id"]) if o.get("b_a") is not None]
+        outcomes = [o for o in outcomes_of(r["run_id"])
+                    if o.get("b_a") is not None and o.get("c_a") is not None]
         if len(outcomes) < 2:
             continue
         settled = min(outcomes, key=lambda o: abs(o["t"] - SETTLED_T))
@@ -244,12 +248,14 @@ def conservation_summary(rows, outcomes_of) -> str:
         if last["t"] <= settled["t"]:
             continue
         compared += 1
+        times.append(settled["t"])
         moves.append((abs(last["b_a"] - settled["b_a"]), abs(last["c_a"] - settled["c_a"])))
         if last["shape_class"] != settled["shape_class"]:
             changed.append(f"{_where(r)}: {settled['shape_class']} -> {last['shape_class']}")
     if compared:
         lines.append(f"- In the {compared} of them that finished, from the outcome nearest "
-                     f"{SETTLED_T:.0e} s to the last, b/a moved by at most "
+                     f"{SETTLED_T:.0e} s (at {min(times):.3g}-{max(times):.3g} s) to the last, "
+                     "b/a moved by at most "
                      f"{max(m[0] for m in moves):.3f} and c/a by at most {max(m[1] for m in moves):.3f}; "
                      + (f"{len(changed)} changed class ({'; '.join(changed)})." if changed
                         else "no class changed."))
