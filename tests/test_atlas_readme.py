@@ -1,6 +1,7 @@
 """analysis/atlas/readme_tables.py: the README's generated sections."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import pytest
@@ -92,6 +93,16 @@ def test_time_to_finish_from_the_recent_step_and_the_mean_wall_per_step(tmp_path
     text = readme_tables.summary([], [], [row], ladder=(2000,))
     assert ("1e+04 s of 1e+05 s, 100 steps, 0.0 h wall so far; ~50.0 h more at its recent step, "
             "dt = 0.25 s, and its mean 0.5 s of wall a step)") in text
+    # its own latest outcome (the catalogue has none for a run that has not ended)
+    (tmp_path / "outcomes.json").write_text(json.dumps([
+        {"t": 5e3, "m_lr_ratio": 1.5, "b_a": 0.3, "c_a": 0.2, "shape_class": "flat"},
+        {"t": 9.5e3, "m_lr_ratio": 1.9046, "b_a": 0.1843, "c_a": 0.1467, "shape_class": "elongated"}]))
+    assert ("dt = 0.25 s, and its mean 0.5 s of wall a step; its latest outcome, at t = 9.5e+03 s: "
+            "elongated, M_lr/M_target = 1.905, b/a = 0.184, c/a = 0.147)") in \
+        readme_tables.summary([], [], [row], ladder=(2000,))
+    (tmp_path / "outcomes.json").write_text("[]")      # none yet: nothing said, no traceback
+    assert "latest outcome" not in readme_tables.summary([], [], [row], ladder=(2000,))
+    (tmp_path / "outcomes.json").unlink()
     row["run_dir"] = str(tmp_path / "gone")       # unreadable: no estimate, no traceback
     assert "wall so far)" in readme_tables.summary([], [], [row], ladder=(2000,))
     row.update(run_dir=str(tmp_path), t_end=None)   # no end time: no estimate either (not "0 h")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import re
 import statistics
@@ -83,6 +84,20 @@ def _time_to_finish(row) -> str:
             f"{per_step:.2g} s of wall a step")
 
 
+def _latest_outcome(row) -> str:
+    """"; its outcome at t = ...: CLASS, M_lr/M_target ..." from an unfinished run's own
+    outcomes.json (the catalogue holds a run's outcomes only once it has ended); empty when
+    there is none or it cannot be read."""
+    try:
+        with open(Path(row["run_dir"]) / "outcomes.json") as f:
+            o = json.load(f)[-1]
+        return (f"; its latest outcome, at t = {float(o['t']):.3g} s: {o['shape_class']}, "
+                f"M_lr/M_target = {float(o['m_lr_ratio']):.3f}, b/a = {float(o['b_a']):.3f}, "
+                f"c/a = {float(o['c_a']):.3f}")
+    except (KeyError, TypeError, ValueError, IndexError, OSError):
+        return ""
+
+
 def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None,
             budget=None) -> str:
     """The ``summary`` section: per N the points done and their wall time, the convergence,
@@ -124,7 +139,7 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None,
         where = (f" ({started[-1].get('status')} at t = {started[-1].get('t') or 0:.3g} s of "
                  f"{started[-1].get('t_end') or 0:.3g} s, {started[-1].get('steps') or 0} steps, "
                  f"{_hours(started[-1].get('wall_seconds') or 0)} wall so far"
-                 f"{_time_to_finish(started[-1])})" if started else "")
+                 f"{_time_to_finish(started[-1])}{_latest_outcome(started[-1])})" if started else "")
         lines.append(f"The {FULL_N}-particle run ({FULL_V_IMP:g} m/s, {FULL_THETA:g} deg): "
                      f"not finished{where}.")
     if remaining:
