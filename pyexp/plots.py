@@ -200,7 +200,13 @@ _PROJECTIONS = {"x": (1, 2), "y": (0, 2), "z": (0, 1)}
 #: damage and density are continuous scales
 BODY_COLOURS = ("tab:blue", "tab:red")
 BODY_NAMES = ("target", "impactor")
-_COLOUR_LABELS = {"body": "body", "damage": "damage D", "density": "density (kg/m^3)"}
+#: the colour bar's label of each colouring (the body colouring's bar names the bodies instead)
+_COLOUR_LABELS = {"body": None, "damage": "damage D", "density": "density (kg/m^3)"}
+
+
+def _check_colour_by(colour_by) -> None:
+    if colour_by not in _COLOUR_LABELS:
+        raise ValueError(f"colour_by = {colour_by!r} must be body, damage or density")
 
 
 def _colour_scale(colour_by) -> dict:
@@ -310,8 +316,7 @@ def snapshot_figure(snapshot_path, out_path, colour_by="damage", along="z", pdf=
     the impact conditions (``snapshot_title``) and the time."""
     from . import snapshots  # noqa: PLC0415
 
-    if colour_by not in _COLOUR_LABELS:
-        raise ValueError(f"colour_by = {colour_by!r} must be body, damage or density")
+    _check_colour_by(colour_by)
     if along not in _PROJECTIONS:
         raise ValueError(f"along = {along!r} must be x, y or z")
     plt = _plt()
@@ -330,8 +335,7 @@ def sequence_figure(snapshot_paths, out_path, colour_by="damage", along="z", pdf
     the particles' distances, which at late times is set by the debris."""
     from . import snapshots  # noqa: PLC0415
 
-    if colour_by not in _COLOUR_LABELS:
-        raise ValueError(f"colour_by = {colour_by!r} must be body, damage or density")
+    _check_colour_by(colour_by)
     plt = _plt()
     paths = list(snapshot_paths)
     if not paths:
