@@ -126,6 +126,7 @@ py.install_sources(
   'pyexp/remnants.py',
   'pyexp/ic.py',
   'pyexp/config.py',
+  'pyexp/archive.py',
   'pyexp/catalogue.py',
   'pyexp/simulation.py',
   'pyexp/plots.py',

@@ -3,6 +3,7 @@
     pyexp run [CONFIG.toml] [--v-imp V --theta T --n N --t-end T --seed S --friction-angle F]
               [--set section.key=value ...] [--workspace DIR] [--threads K] [--quiet]
     pyexp catalog list | show RUN | query "SQL" | export FILE.csv|FILE.json | rebuild
+    pyexp catalog archive DIR | restore DIR    (run records: finished runs outlive the workspace)
     pyexp sweep [--v-imp V1,V2 --theta T1,T2 --n N1,N2 ...] [--engine local|dask] [--workers K]
     pyexp analyse RUN            recompute a run's outcomes from its snapshots
     pyexp plot map | compare | resolution | snapshot | sequence [...]
@@ -431,12 +432,67 @@ def _rebuild(args) -> int:
     return 0
 
 
+def _archive(args) -> int:
+    """``catalog archive DIR``: the record of every done run of the workspace into DIR."""
+    from . import archive
+
+    if not args.arg:
+        return _fail_input("catalog archive needs the folder to write the run records to")
+    ws = _workspace(args)
+    if not ws.is_dir():
+        return _fail_input(f"no workspace {ws}")
+    _check_output("catalog archive", args.arg, folder=True)
+    try:
+        done = archive.save(ws, args.arg)
+    except OSError as exc:
+        return _fail_io("catalog archive", exc)
+    print(f"run records in {Path(args.arg).resolve()}: {len(done.written)} written, "
+          f"{len(done.unchanged)} unchanged; {len(done.unfinished)} runs not done have none")
+    return 0
+
+
+def _restore(args) -> int:
+    """``catalog restore DIR``: the runs of DIR's records that the workspace lacks, in it
+    and in its catalogue."""
+    from . import archive
+    from .catalogue import Catalogue, row_of_record
+    from .rundir import check_workspace, done_record
+
+    if not args.arg:
+        return _fail_input("catalog restore needs the folder of run records")
+    if not Path(args.arg).is_dir():
+        return _fail_input(f"no run-record folder {args.arg}")
+    ws = _workspace(args)
+    check_workspace(ws)
+    cat = Catalogue(ws / "catalog.sqlite")
+
+    def catalogue_it(run_dir):
+        record, outcomes = done_record(run_dir)
+        cat.upsert_run(row_of_record(record))
+        cat.set_outcomes(record["run_id"], outcomes)
+
+    try:
+        done = archive.restore(args.arg, ws, on_restored=catalogue_it)
+    except OSError as exc:
+        return _fail_io("catalog restore", exc)
+    finally:
+        cat.close()
+    print(f"{len(done.restored)} runs restored into {ws.resolve()} from "
+          f"{Path(args.arg).resolve()} (no snapshots, no checkpoint); "
+          f"{len(done.present)} already there, kept as they are")
+    for line in done.unreadable:
+        print(f"  refused: {line}", file=sys.stderr)
+    return 1 if done.unreadable else 0
+
+
 def cmd_catalog(args) -> int:
     from .catalogue import CatalogueDamaged
 
     try:
         if args.action == "rebuild":
             return _rebuild(args)
+        if args.action in ("archive", "restore"):
+            return _archive(args) if args.action == "archive" else _restore(args)
         cat = _catalogue(args)
     except (FileNotFoundError, ValueError) as exc:
         return _fail_input(str(exc))
@@ -1301,8 +1357,14 @@ def _add_sweep(sub) -> None:
 
 def _add_catalog(sub) -> None:
     p = sub.add_parser("catalog", help="the catalogue of runs")
-    p.add_argument("action", choices=["list", "show", "query", "export", "rebuild"])
-    p.add_argument("arg", nargs="?", help="run id (show), SQL (query) or file (export)")
+    p.add_argument("action", choices=["list", "show", "query", "export", "rebuild", "archive",
+                                      "restore"],
+                   help="archive DIR: a record of each done run (its light files: config, "
+                        "status, outcomes, conserved quantities; no snapshots) into DIR, so that "
+                        "the runs outlive the workspace; restore DIR: those runs back into the "
+                        "workspace and its catalogue, where it lacks them")
+    p.add_argument("arg", nargs="?", help="run id (show), SQL (query), file (export) or "
+                                          "folder (archive, restore)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--stale", action="store_true",
                    help="list: only the runs made by another code revision than the installed one")

@@ -18,7 +18,7 @@ def _run(tmp_path, atlas_run_exit: int, steps: str = "grid products"):
     # a copy in its own tree: the script writes its products beside itself, and the
     # repository's must not be touched (the stand-in prints nothing into them)
     script = tmp_path / "analysis" / "atlas" / "make_atlas.sh"
-    script.parent.mkdir(parents=True)
+    script.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy2(SCRIPT, script)
     log = tmp_path / "calls.log"
     stub = tmp_path / "python"
@@ -69,3 +69,20 @@ def test_a_step_already_running_on_the_workspace_is_not_started_twice(tmp_path):
     done, calls, _ = _run(tmp_path, 0)
     assert done.returncode == 0, done.stderr
     assert calls[0].startswith("-m pyexp atlas run")
+
+
+def test_the_default_steps_restore_the_committed_records_first_and_products_write_them(tmp_path):
+    script = tmp_path / "analysis" / "atlas" / "make_atlas.sh"
+    (script.parent / "records").mkdir(parents=True)
+    done, calls, script = _run(tmp_path, 0, steps="restore grid products")
+    assert done.returncode == 0, done.stderr
+    records, ws = script.parent / "records", tmp_path / "ws"
+    assert calls[0] == f"-m pyexp catalog restore {records} --workspace {ws}"
+    assert calls[1].startswith("-m pyexp atlas run")
+    assert f"-m pyexp catalog archive {records} --workspace {ws}" in calls
+    # with no records (a workspace of its own) there is nothing to restore
+    shutil.rmtree(tmp_path / "analysis")
+    (tmp_path / "calls.log").unlink()
+    done, calls, _ = _run(tmp_path, 0, steps="restore grid")
+    assert done.returncode == 0 and calls[0].startswith("-m pyexp atlas run")
+    assert 'STEPS="${STEPS:-restore ' in SCRIPT.read_text()       # the default's first step

@@ -7,10 +7,14 @@
 #
 # Every step resumes: runs are found by their run ids, so a finished run is skipped and an
 # interrupted one resumes from its checkpoint; after a kill (or the end of a session) run the
-# same command again. A step still running on the workspace is not started twice (exit 3). Workspace: runs/atlas ($PYEXP_WORKSPACE overrides it); products are
-# written to analysis/atlas/.
+# same command again. A step still running on the workspace is not started twice (exit 3).
+# Workspace: runs/atlas ($PYEXP_WORKSPACE overrides it); products are written to
+# analysis/atlas/. The workspace does not outlive its machine: step products writes a record
+# of every finished run into analysis/atlas/records/ (committed), and step restore, the
+# first, puts them into a new workspace, so a fresh clone computes only what is not recorded.
 #
 # Steps, and their compute on this 2-core machine (measured; README.md has the wall times):
+#   restore    the finished runs of records/ into the workspace where it lacks them (seconds)
 #   earlystop  six grid points spanning the classes at 2000 particles (they are grid runs too):
 #              ~5 min each on one thread; `early_stop_study.py` replays stop criteria on them
 #   grid       `pyexp atlas run`: all 135 points at 2000 and 4000 particles, then refinement at
@@ -36,7 +40,7 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 PY="${PY:-$root/.venv/bin/python}"
 WS="${PYEXP_WORKSPACE:-$root/runs/atlas}"
-STEPS="${STEPS:-earlystop grid full products}"
+STEPS="${STEPS:-restore earlystop grid full products}"
 BUDGET_HOURS="${BUDGET_HOURS:-48}"
 WORKERS="${WORKERS:-2}"
 FULL_THREADS="${FULL_THREADS:-2}"   # threads of the 1e5-particle run (1 when it shares the machine with a grid worker)
@@ -74,6 +78,12 @@ for step in $STEPS; do
       "holds $lock (\`fuser -v $lock\` names it); let it finish, or stop it first" >&2; exit 3; }
   fi
   case $step in
+    restore)
+      # exit 1: a record was refused (named above); the others are restored, and the runs of
+      # the refused ones are computed again by the steps below
+      if [ -d "$here/records" ]; then
+        pyexp catalog restore "$here/records" --workspace "$WS" || { rc=$?; [ "$rc" -eq 1 ] || exit "$rc"; }
+      fi ;;
     earlystop)
       for p in 50:30 100:5 200:5 200:15 300:40 375:15; do
         pyexp run --v-imp "${p%%:*}" --theta "${p##*:}" --n 2000 "${SCHEME[@]}" \
@@ -116,6 +126,8 @@ for step in $STEPS; do
         WHERE r.v_imp = 200 AND r.theta_imp = 15 ORDER BY r.n_particles" \
         > "$here/resolution_200_15.txt"
       pyexp catalog --workspace "$WS" export "$here/runs.csv"
+      # the records of the finished runs, so that they outlive this workspace (step restore)
+      pyexp catalog archive "$here/records" --workspace "$WS"
       "$PY" "$here/early_stop_study.py" --workspace "$WS" --csv "$here/early_stop.csv"
       "$PY" "$here/changes.py" --workspace "$WS" --atlas "$here/atlas.csv" \
         --first "$here/first-atlas-2000/atlas.csv" --csv "$here/changes.csv"

@@ -1,0 +1,172 @@
+"""Run records kept outside the workspace, so that finished runs outlive it.
+
+A workspace lives on one machine: a new machine, or a deleted folder, loses every run in it,
+and a sweep of hours starts again from nothing. A *run record* is the light part of a finished
+run's directory (``rundir``), one compressed file per run, small enough to commit beside the
+tables made from it (a 2000-particle run: ~10 KB):
+
+    DIR/RUN_ID.json.gz   {"format": RECORD_FORMAT, "run_id": ..., "files": {NAME: text}}
+                         for the run directory's config.toml, config.json, run.json,
+                         outcomes.json and conserved.csv
+
+The snapshots and the checkpoint (MBs each) are not kept. ``restore`` writes those files into
+``WORKSPACE/RUN_ID/`` of every record whose run the workspace lacks; the run is then done as far
+as a sweep, ``pyexp atlas``, the catalogue and every table or figure from them are concerned,
+and a figure that needs its snapshots (``pyexp plot snapshot | sequence``) says it has none.
+The restored ``run.json`` is the recorded one with two changes, both named in it: ``run_dir``
+is where it now is, and ``restored_from`` gives the record, the run directory it was saved
+from and when it was restored. Nothing else is changed: the code revision, the wall time and the
+outcomes are those of the machine that computed the run.
+
+The bytes of a record depend only on the run's files (gzip with no time stamp, JSON with sorted
+keys), so saving again a run that has not changed leaves its record as it was.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+import shutil
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+from .rundir import RunDirectory, atomic_write_text, done_record, temporary_name
+
+__all__ = ["RECORD_FORMAT", "RECORD_FILES", "SaveReport", "RestoreReport", "save", "restore",
+           "read_record"]
+
+#: the format named in every record; a record of another format is refused, not guessed at
+RECORD_FORMAT = "pyexp run record 1"
+#: the files of a run directory a record keeps (outcomes.json and conserved.csv may be absent)
+RECORD_FILES = ("config.toml", "config.json", "run.json", "outcomes.json", "conserved.csv")
+_SUFFIX = ".json.gz"
+
+
+@dataclass
+class SaveReport:
+    written: list = field(default_factory=list)      # run ids whose record is new or changed
+    unchanged: list = field(default_factory=list)    # run ids whose record was already this
+    unfinished: list = field(default_factory=list)   # run directories not done: no record
+
+
+@dataclass
+class RestoreReport:
+    restored: list = field(default_factory=list)     # run ids written into the workspace
+    present: list = field(default_factory=list)      # run ids the workspace already has
+    unreadable: list = field(default_factory=list)   # "FILE: why" of records that were refused
+
+
+def _record_bytes(run_dir: Path) -> bytes:
+    files = {name: (run_dir / name).read_text() for name in RECORD_FILES
+             if (run_dir / name).exists()}
+    text = json.dumps({"format": RECORD_FORMAT, "run_id": run_dir.name, "files": files},
+                      sort_keys=True, indent=0)
+    return gzip.compress(text.encode(), mtime=0)
+
+
+def save(workspace, directory) -> SaveReport:
+    """Writes the record of every done run under ``workspace`` into ``directory`` (made if
+    needed), atomically, where it is new or differs from the one there."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    report = SaveReport()
+    for record_path in sorted(Path(workspace).glob("*/run.json")):
+        run_dir = record_path.parent
+        if done_record(run_dir) is None:
+            report.unfinished.append(run_dir.name)
+            continue
+        data = _record_bytes(run_dir)
+        target = directory / (run_dir.name + _SUFFIX)
+        if target.exists() and target.read_bytes() == data:
+            report.unchanged.append(run_dir.name)
+            continue
+        tmp = temporary_name(target)
+        tmp.write_bytes(data)
+        os.replace(tmp, target)
+        report.written.append(run_dir.name)
+    return report
+
+
+def read_record(path) -> dict:
+    """The files of one record, {NAME: text}; ValueError naming what is wrong with it."""
+    path = Path(path)
+    try:
+        record = json.loads(gzip.decompress(path.read_bytes()))
+    except (OSError, EOFError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable run record ({exc})") from None
+    if not isinstance(record, dict) or record.get("format") != RECORD_FORMAT:
+        raise ValueError(f"{path}: format {record.get('format') if isinstance(record, dict) else None!r}"
+                         f" is not {RECORD_FORMAT!r}")
+    files = record.get("files")
+    run_id = record.get("run_id")
+    if not isinstance(run_id, str) or run_id + _SUFFIX != path.name:
+        raise ValueError(f"{path}: holds run {run_id!r}, not the one its name gives")
+    if not isinstance(files, dict) or "run.json" not in files or "config.json" not in files:
+        raise ValueError(f"{path}: has no run.json or config.json")
+    try:
+        status = json.loads(files["run.json"]).get("status")
+        config_id = json.loads(files["config.json"]).get("run_id")
+    except (ValueError, AttributeError) as exc:
+        raise ValueError(f"{path}: its run.json or config.json cannot be read ({exc})") from None
+    if status != "done":
+        raise ValueError(f"{path}: its run's status is {status!r}, not 'done'")
+    if config_id != run_id:
+        raise ValueError(f"{path}: its config.json is of run {config_id!r}, not {run_id!r}")
+    return files
+
+
+def restore(directory, workspace, on_restored=None) -> RestoreReport:
+    """Writes every record in ``directory`` whose run ``workspace`` lacks into a run directory
+    of its own (built under a temporary name, then renamed, so that a kill leaves no half
+    run). ``on_restored(run_directory)`` is called for each (the catalogue's upsert). A run
+    directory already in the workspace is kept as it is, whatever its state: it may be newer
+    than the record, or running."""
+    directory, workspace = Path(directory), Path(workspace)
+    if not directory.is_dir():
+        raise FileNotFoundError(f"no run-record folder {directory}")
+    workspace.mkdir(parents=True, exist_ok=True)
+    report = RestoreReport()
+    for path in sorted(directory.glob("*" + _SUFFIX)):
+        try:
+            files = read_record(path)
+        except ValueError as exc:
+            report.unreadable.append(str(exc))
+            continue
+        run_id = path.name[: -len(_SUFFIX)]
+        target = workspace / run_id
+        if target.exists():
+            report.present.append(run_id)
+            continue
+        try:
+            _write_run_dir(files, path, target)
+        except OSError:
+            if not target.exists():
+                raise
+            report.present.append(run_id)
+            continue
+        report.restored.append(run_id)
+        if on_restored is not None:
+            on_restored(target)
+    return report
+
+
+def _write_run_dir(files: dict, source: Path, target: Path) -> None:
+    building = target.with_name(f".restoring-{target.name}-{os.getpid()}")
+    shutil.rmtree(building, ignore_errors=True)
+    building.mkdir()
+    record = json.loads(files["run.json"])
+    record["restored_from"] = {"record": str(source.resolve()),
+                               "run_dir": record.get("run_dir"),
+                               "at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    record["run_dir"] = str(target.resolve())
+    for name, text in files.items():
+        if name in RECORD_FILES and name != "run.json":
+            atomic_write_text(building / name, text)
+    RunDirectory(building).write_record(record)
+    try:
+        os.rename(building, target)
+    except OSError:                     # made meanwhile by a run of the same configuration
+        shutil.rmtree(building, ignore_errors=True)
+        raise
