@@ -127,7 +127,12 @@ def cmd_demo(args) -> int:
     _print_result(result, workspace)
     if result.status != "done":
         return 1 if result.status == "failed" else 3
-    last = rundir.RunDirectory(result.run_dir).snapshots()[-1]
+    snapshots = rundir.RunDirectory(result.run_dir).snapshots()
+    if not snapshots:           # a run restored from its record (pyexp.archive) has none
+        print(f"  run {result.run_id} has no snapshots here (restored from its record): "
+              "no picture of its largest remnant")
+        return 0
+    last = snapshots[-1]
     png = result.run_dir / "largest_remnant.png"
     plots.remnant_figure(last, png, derived["m_target_kg"],
                          title=f"v_imp = {imp.v_imp:g} m/s, theta_imp = {imp.theta_imp:g} deg, "
@@ -453,7 +458,9 @@ def _archive(args) -> int:
 
 def _restore(args) -> int:
     """``catalog restore DIR``: the runs of DIR's records that the workspace lacks, in it
-    and in its catalogue."""
+    and in its catalogue (with any done run of those already there that it lacks)."""
+    import sqlite3
+
     from . import archive
     from .catalogue import Catalogue, row_of_record
     from .rundir import check_workspace, done_record
@@ -467,14 +474,22 @@ def _restore(args) -> int:
     cat = Catalogue(ws / "catalog.sqlite")
 
     def catalogue_it(run_dir):
-        record, outcomes = done_record(run_dir)
-        cat.upsert_run(row_of_record(record))
-        cat.set_outcomes(record["run_id"], outcomes)
+        done = done_record(run_dir)
+        if done is not None:
+            cat.upsert_run(row_of_record(done[0]))
+            cat.set_outcomes(done[0]["run_id"], done[1])
 
     try:
         done = archive.restore(args.arg, ws, on_restored=catalogue_it)
+        for rid in done.present:        # say, restored by a restore killed before its upsert
+            if cat.run(rid) is None:
+                catalogue_it(ws / rid)
     except OSError as exc:
         return _fail_io("catalog restore", exc)
+    except sqlite3.OperationalError as exc:
+        print(f"pyexp catalog restore: {ws / 'catalog.sqlite'}: {exc} (the runs restored are in "
+              "the workspace; `pyexp catalog rebuild` catalogues them)", file=sys.stderr)
+        return 1
     finally:
         cat.close()
     print(f"{len(done.restored)} runs restored into {ws.resolve()} from "

@@ -97,6 +97,10 @@ def _rewritten(path, change):
 
 @pytest.mark.parametrize("damage, why", [
     (lambda p: p.write_bytes(b"not gzip"), "not a readable run record"),
+    (lambda p: p.write_bytes(p.read_bytes()[:40] + bytes(64) + p.read_bytes()[104:]),
+     "not a readable run record"),                                 # damaged inside the stream
+    (lambda p: _rewritten(p, lambda r: r["files"].update({"outcomes.json": "[{"})),
+     "cannot be read"),
     (lambda p: _rewritten(p, lambda r: r.update(format="something else")), "format"),
     (lambda p: _rewritten(p, lambda r: r.update(run_id="ffffffffffffffff")), "not the one its name"),
     (lambda p: _rewritten(p, lambda r: r["files"].update(
@@ -133,3 +137,60 @@ def test_the_command_line_names_a_missing_folder_and_a_file_in_the_way(finished,
     assert cli.main(["catalog", "archive", str(tmp_path / "out"), "--workspace", str(ws)]) == 0
     assert "2 written, 0 unchanged; 1 runs not done have none" in capsys.readouterr().out
     shutil.rmtree(tmp_path / "out")
+
+
+def test_a_restored_run_saved_again_gives_its_record_byte_for_byte(finished, tmp_path):
+    ws, configs = finished
+    archive.save(ws, tmp_path / "records")
+    first = {p.name: p.read_bytes() for p in (tmp_path / "records").iterdir()}
+    new = tmp_path / "new-ws"
+    archive.restore(tmp_path / "records", new)
+    again = archive.save(new, tmp_path / "records")              # the committed folder
+    assert again.written == [] and len(again.unchanged) == 2
+    archive.save(new, tmp_path / "elsewhere")                    # and a fresh one
+    assert {p.name: p.read_bytes() for p in (tmp_path / "elsewhere").iterdir()} == first
+    third = tmp_path / "third-ws"                                 # restored from a restored one
+    archive.restore(tmp_path / "elsewhere", third)
+    record = json.loads((third / cfg.run_id(configs[0]) / "run.json").read_text())
+    assert record["restored_from"]["run_dir"] == str((ws / cfg.run_id(configs[0])).resolve())
+
+
+def test_a_restored_workspace_rebuilds_to_the_same_catalogue(finished, tmp_path, capsys):
+    ws, _ = finished
+    archive.save(ws, tmp_path / "records")
+    new = tmp_path / "new-ws"
+    assert cli.main(["catalog", "restore", str(tmp_path / "records"), "--workspace", str(new)]) == 0
+    before = _catalogue(new)
+    assert cli.main(["catalog", "rebuild", "--workspace", str(new)]) == 0
+    assert "catalogue rebuilt from 2 run directories" in capsys.readouterr().out
+    assert _catalogue(new) == before
+
+
+def test_save_takes_only_run_directories(finished, tmp_path):
+    ws, _ = finished
+    other = tmp_path / "ws"
+    shutil.copytree(ws, other)
+    done = next(p for p in other.iterdir() if (p / "outcomes.json").exists())
+    shutil.copytree(done, other / "not-a-run-id")                 # say, a copy made by hand
+    saved = archive.save(other, tmp_path / "records")
+    assert len(saved.written) == 2
+    assert sorted(p.name for p in (tmp_path / "records").iterdir()) == \
+           sorted(p.name + ".json.gz" for p in ws.iterdir() if (p / "outcomes.json").exists())
+
+
+def test_a_full_disk_in_restore_is_named_and_leaves_no_half_run(finished, tmp_path, capsys,
+                                                                monkeypatch):
+    import errno
+
+    ws, _ = finished
+    archive.save(ws, tmp_path / "records")
+
+    def full(path, text):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(archive, "atomic_write_text", full)
+    new = tmp_path / "new-ws"
+    assert cli.main(["catalog", "restore", str(tmp_path / "records"), "--workspace", str(new)]) == 1
+    err = capsys.readouterr().err
+    assert "pyexp catalog restore: " in err and "No space left on device" in err
+    assert [p.name for p in new.iterdir() if p.is_dir()] == []    # no run, no building folder

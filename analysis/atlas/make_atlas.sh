@@ -14,7 +14,8 @@
 # first, puts them into a new workspace, so a fresh clone computes only what is not recorded.
 #
 # Steps, and their compute on this 2-core machine (measured; README.md has the wall times):
-#   restore    the finished runs of records/ into the workspace where it lacks them (seconds)
+#   restore    the finished runs of records/ into the workspace where it lacks them (seconds;
+#              they have no snapshots or checkpoints)
 #   earlystop  six grid points spanning the classes at 2000 particles (they are grid runs too):
 #              ~5 min each on one thread; `early_stop_study.py` replays stop criteria on them
 #   grid       `pyexp atlas run`: all 135 points at 2000 and 4000 particles, then refinement at
@@ -79,10 +80,12 @@ for step in $STEPS; do
   fi
   case $step in
     restore)
-      # exit 1: a record was refused (named above); the others are restored, and the runs of
-      # the refused ones are computed again by the steps below
+      # any failure stops here: a refused record (named) is a damaged committed file, and a
+      # full disk would otherwise have the grid compute again every run it holds. It runs
+      # under its own lock, not grid's: a grid running meanwhile finds a restored run done,
+      # and a restore finds a run the grid has begun already there (and keeps it)
       if [ -d "$here/records" ]; then
-        pyexp catalog restore "$here/records" --workspace "$WS" || { rc=$?; [ "$rc" -eq 1 ] || exit "$rc"; }
+        pyexp catalog restore "$here/records" --workspace "$WS"
       fi ;;
     earlystop)
       for p in 50:30 100:5 200:5 200:15 300:40 375:15; do
@@ -109,8 +112,14 @@ for step in $STEPS; do
             "SELECT run_id FROM runs WHERE n_requested = 100000 AND v_imp = 200 AND theta_imp = 15
              ORDER BY created_at" \
             | tail -n 1 | tr -d ' ')
-      pyexp plot sequence --workspace "$WS" --run "$rid" --color body --axis z --extent 300 \
-        --out "$here/fig2_200_15_n100000.png" ;;
+      # (a run restored from its record has no snapshots: the figure committed is kept)
+      if ls "$WS/$rid/snapshots/"snap_*.hdf5 > /dev/null 2>&1; then
+        pyexp plot sequence --workspace "$WS" --run "$rid" --color body --axis z --extent 300 \
+          --out "$here/fig2_200_15_n100000.png"
+      else
+        echo "make_atlas.sh: run $rid has no snapshots in $WS (restored from its record):" \
+          "fig2_200_15_n100000.png is not redrawn"
+      fi ;;
     products)
       pyexp atlas status "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
         --workspace "$WS" --csv "$here/atlas.csv" --markdown "$here/atlas.md" --figures "$here"
