@@ -168,3 +168,14 @@ def test_the_drift_limit_is_the_conservation_report_s():
     report = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(report)
     assert readme_tables.SPIN_DRIFT_LIMIT == report.OWN_ANGULAR_MOMENTUM_LIMIT
+
+
+def test_resolution_figure_is_the_new_one_where_drawn_else_the_lost_workspaces(tmp_path):
+    assert readme_tables.resolution_figure(tmp_path) == "No run of 200 m/s, 15 deg has finished yet.\n"
+    (tmp_path / "before-reset").mkdir()
+    (tmp_path / "before-reset" / "resolution_200_15.png").write_bytes(b"")
+    text = readme_tables.resolution_figure(tmp_path)
+    assert "(before-reset/resolution_200_15.png)" in text and "lost workspace" in text
+    (tmp_path / "resolution_200_15.png").write_bytes(b"")
+    assert readme_tables.resolution_figure(tmp_path) == \
+        "![resolution study at 200 m/s, 15 deg](resolution_200_15.png)\n"

@@ -123,9 +123,17 @@ for step in $STEPS; do
     products)
       pyexp atlas status "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
         --workspace "$WS" --csv "$here/atlas.csv" --markdown "$here/atlas.md" --figures "$here"
-      # every resolution of 200 m/s, 15 deg (the ladder's and the 1e5-particle run)
-      pyexp plot resolution --workspace "$WS" --out "$here/resolution_200_15.png" \
-        --where "v_imp = 200 AND theta_imp = 15 AND t_end = 100000"
+      # every resolution of 200 m/s, 15 deg (the ladder's and the 1e5-particle run), once one
+      # has finished (before, the figure of another workspace would be left standing)
+      where="v_imp = 200 AND theta_imp = 15 AND t_end = 100000"
+      finished=$(pyexp catalog --workspace "$WS" query \
+                 "SELECT count(*) AS n FROM runs WHERE $where AND status = 'done'" | tail -n 1 | tr -d ' ')
+      if [ "$finished" -gt 0 ]; then
+        pyexp plot resolution --workspace "$WS" --out "$here/resolution_200_15.png" --where "$where"
+      else
+        rm -f "$here/resolution_200_15.png"
+        echo "make_atlas.sh: no run of 200 m/s, 15 deg has finished: resolution_200_15.png not drawn"
+      fi
       # ... and as a table: each run's outcome at its last measured time beside its cost
       pyexp catalog --workspace "$WS" query "SELECT r.n_particles, o.shape_class,
         round(o.m_lr_ratio, 3) AS m_lr, round(o.b_a, 3) AS b_a, round(o.c_a, 3) AS c_a,
@@ -142,6 +150,9 @@ for step in $STEPS; do
         --first "$here/first-atlas-2000/atlas.csv" --csv "$here/changes.csv"
       "$PY" "$root/analysis/conservation_report.py" --workspace "$WS" \
         --csv "$here/conservation.csv" | tee "$here/conservation.txt"
+      # the runs computed again against those of the workspace lost on 2026-12-17 (before-reset/)
+      "$PY" "$here/reproduction.py" --workspace "$WS" --before "$here/before-reset/runs.csv" \
+        --csv "$here/reproduction.csv" | tee "$here/reproduction.txt"
       # README.md's generated sections: progress, wall times, classes, changes, every point
       "$PY" "$here/readme_tables.py" --workspace "$WS" --ladder "$LADDER" \
         --budget-hours "$BUDGET_HOURS" ;;

@@ -277,6 +277,19 @@ def conservation_summary(rows, outcomes_of) -> str:
     return "\n".join(lines) + "\n"
 
 
+def resolution_figure(folder) -> str:
+    """The ``resolution`` section: the figure of every resolution of 200 m/s, 15 deg where step
+    products drew one (a run of that point has finished), else the lost workspace's, named so."""
+    if (Path(folder) / "resolution_200_15.png").exists():
+        return "![resolution study at 200 m/s, 15 deg](resolution_200_15.png)\n"
+    if (Path(folder) / "before-reset" / "resolution_200_15.png").exists():
+        return ("No run of 200 m/s, 15 deg has finished in this workspace yet. The figure of the "
+                "lost workspace (`before-reset/`, the 1e5-particle run at 2.7e4 s):\n\n"
+                "![resolution study at 200 m/s, 15 deg, lost workspace]"
+                "(before-reset/resolution_200_15.png)\n")
+    return "No run of 200 m/s, 15 deg has finished yet.\n"
+
+
 def _read(path):
     path = Path(path)
     if not path.exists():
@@ -352,6 +365,7 @@ def main(argv=None) -> int:
         text = splice(text, "earlystop", early_stop_summary(_read(args.early_stop)))
         text = splice(text, "conservation", conservation_summary(_read(args.conservation),
                                                                  outcomes_of))
+        text = splice(text, "resolution", resolution_figure(Path(args.readme).parent))
     except ValueError as exc:
         print(f"readme_tables: {exc}", file=sys.stderr)
         return 2
