@@ -684,7 +684,10 @@ def _plot_run(args) -> int:
         return _fail_input(str(exc))
     snaps = rundir.RunDirectory(run_dir).snapshots()
     if not snaps:
-        return _fail_input(f"run {run_dir.name} has no snapshots")
+        restored = rundir.RunDirectory(run_dir).read_record().get("restored_from")
+        return _fail_input(f"run {run_dir.name} has no snapshots" + (
+            f" (restored from its record {restored.get('record')}, which keeps no snapshots: "
+            "compute it again to draw them)" if isinstance(restored, dict) else ""))
     out = Path(args.out or (run_dir / f"{args.kind}_{args.color}_{args.axis}.png"))
     try:
         if args.kind == "snapshot":

@@ -194,3 +194,16 @@ def test_a_full_disk_in_restore_is_named_and_leaves_no_half_run(finished, tmp_pa
     err = capsys.readouterr().err
     assert "pyexp catalog restore: " in err and "No space left on device" in err
     assert [p.name for p in new.iterdir() if p.is_dir()] == []    # no run, no building folder
+
+
+def test_a_figure_of_a_restored_run_says_it_has_no_snapshots_and_why(finished, tmp_path, capsys):
+    ws, configs = finished
+    archive.save(ws, tmp_path / "records")
+    new = tmp_path / "new-ws"
+    archive.restore(tmp_path / "records", new)
+    rid = cfg.run_id(configs[0])
+    assert cli.main(["plot", "snapshot", "--workspace", str(new), "--run", rid,
+                     "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert f"run {rid} has no snapshots (restored from its record" in err
+    assert not (tmp_path / "x.png").exists()
