@@ -22,8 +22,14 @@ code revision, a restored run counts as done (``simulation.is_stale``: kept, not
 again, unless a sweep is asked to ``--recompute-stale``).
 
 Saving a restored run undoes those two changes, so its record stays the one it was restored
-from, and a record is rewritten only where its content (not its gzip bytes) has changed: saving
-again, on this machine or another, leaves the committed records as they are.
+from, and saving again, on this machine or another, leaves the committed records as they are
+(compared by content, not by gzip bytes). A run computed again where its record was not
+restored differs from it in the last bits (another processor) and in its wall time: its record
+is kept, and named, unless the caller asks to replace it.
+
+A sweep given a records folder (``pyexp atlas run --records DIR``) saves each run's record as
+the run finishes, so a workspace lost mid-sweep loses only the runs in flight, once the folder
+is committed.
 
 What a record does not keep: runs that had not finished. So a lost workspace loses its
 unfinished runs' progress, and the wall time they had spent (``pyexp atlas``'s refinement
@@ -44,8 +50,8 @@ from pathlib import Path
 
 from .rundir import RunDirectory, atomic_write_text, done_record, temporary_name
 
-__all__ = ["RECORD_FORMAT", "RECORD_FILES", "SaveReport", "RestoreReport", "save", "restore",
-           "read_record"]
+__all__ = ["RECORD_FORMAT", "RECORD_FILES", "SaveReport", "RestoreReport", "save", "save_run",
+           "restore", "read_record"]
 
 #: the format named in every record; a record of another format is refused, not guessed at
 RECORD_FORMAT = "pyexp run record 1"
@@ -63,6 +69,8 @@ class SaveReport:
     written: list = field(default_factory=list)      # run ids whose record is new or changed
     unchanged: list = field(default_factory=list)    # run ids whose record was already this
     unfinished: list = field(default_factory=list)   # run directories not done: no record
+    differs: list = field(default_factory=list)      # run ids whose record is kept, though
+    #                                                  the run here has other content
 
 
 @dataclass
@@ -100,9 +108,33 @@ def _content(path: Path):
         return None
 
 
-def save(workspace, directory) -> SaveReport:
-    """Writes the record of every done run under ``workspace`` into ``directory`` (made if
-    needed), atomically, where it is new or its content differs from the one there."""
+def save_run(run_dir, directory, replace: bool = False) -> str:
+    """Writes the record of the run in ``run_dir`` into ``directory`` (made if needed),
+    atomically; returns what was done: ``written`` (new), ``unchanged``, ``unfinished`` (not
+    done: no record) or, where a record of the run is there with other content (the run was
+    computed again), ``differs`` (the record is kept) or, with ``replace``, ``replaced``."""
+    run_dir, directory = Path(run_dir), Path(directory)
+    if done_record(run_dir) is None:
+        return "unfinished"
+    record = _record_of(run_dir)
+    target = directory / (run_dir.name + _SUFFIX)
+    state = "written"
+    if target.exists():
+        if _content(target) == record:
+            return "unchanged"
+        if not replace:
+            return "differs"
+        state = "replaced"
+    directory.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_name(target)
+    tmp.write_bytes(_encoded(record))
+    os.replace(tmp, target)
+    return state
+
+
+def save(workspace, directory, replace: bool = False) -> SaveReport:
+    """Writes the record of every done run under ``workspace`` into ``directory`` where it is
+    new (``save_run``; a record whose run differs is kept unless ``replace``)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     report = SaveReport()
@@ -110,18 +142,9 @@ def save(workspace, directory) -> SaveReport:
         run_dir = record_path.parent
         if not _RUN_ID.fullmatch(run_dir.name):
             continue
-        if done_record(run_dir) is None:
-            report.unfinished.append(run_dir.name)
-            continue
-        record = _record_of(run_dir)
-        target = directory / (run_dir.name + _SUFFIX)
-        if target.exists() and _content(target) == record:
-            report.unchanged.append(run_dir.name)
-            continue
-        tmp = temporary_name(target)
-        tmp.write_bytes(_encoded(record))
-        os.replace(tmp, target)
-        report.written.append(run_dir.name)
+        state = save_run(run_dir, directory, replace)
+        {"written": report.written, "replaced": report.written, "unchanged": report.unchanged,
+         "unfinished": report.unfinished, "differs": report.differs}[state].append(run_dir.name)
     return report
 
 

@@ -362,14 +362,15 @@ def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
 def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS, ladder=LADDER,
         max_n: int | None = None, budget_s: float | None = None, workers: int = 2,
         threads_per_run: int = 1, progress: bool = True, allow_code_change: bool = False,
-        on_round=None) -> list:
+        on_round=None, records_dir=None) -> list:
     """Runs the grid at the first two rungs, then refines, round by round, every point that
     is not converged at the rung it needs next, until none needs one or the refinement
     budget ``budget_s`` (seconds; the module's docstring says how it counts and holds across
     interrupted and resumed calls) is spent. A run that fails or that its sweep refuses is not
     tried again in this call; its point says why (``PointStatus.failed``), and the next call
     tries it again. Returns the final statuses. ``on_round(round, statuses)`` is called
-    before each round."""
+    before each round. With ``records_dir``, each finished run's record is saved there as it
+    finishes (``pyexp.archive``)."""
     from . import sweep as sweep_  # noqa: PLC0415
     from .rundir import workspace_path  # noqa: PLC0415
 
@@ -398,7 +399,8 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         if not todo:
             return points
         report = sweep_.sweep(todo, ws, workers=workers, threads_per_run=threads_per_run,
-                              progress=progress, allow_code_change=allow_code_change)
+                              progress=progress, allow_code_change=allow_code_change,
+                              records_dir=records_dir)
         tried.update(cfg.run_id(c) for c in todo)
         given_up.update({rid: err or "no reason recorded" for rid, err in report.failed})
         round_no += 1

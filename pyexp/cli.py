@@ -448,11 +448,14 @@ def _archive(args) -> int:
         return _fail_input(f"no workspace {ws}")
     _check_output("catalog archive", args.arg, folder=True)
     try:
-        done = archive.save(ws, args.arg)
+        done = archive.save(ws, args.arg, replace=args.replace)
     except OSError as exc:
         return _fail_io("catalog archive", exc)
     print(f"run records in {Path(args.arg).resolve()}: {len(done.written)} written, "
           f"{len(done.unchanged)} unchanged; {len(done.unfinished)} runs not done have none")
+    if done.differs:
+        print(f"  kept {len(done.differs)} records whose run in the workspace differs (computed "
+              f"again; --replace writes the workspace's): {', '.join(done.differs)}")
     return 0
 
 
@@ -684,7 +687,10 @@ def _plot_run(args) -> int:
         return _fail_input(str(exc))
     snaps = rundir.RunDirectory(run_dir).snapshots()
     if not snaps:
-        restored = rundir.RunDirectory(run_dir).read_record().get("restored_from")
+        try:
+            restored = rundir.RunDirectory(run_dir).read_record().get("restored_from")
+        except (ValueError, AttributeError):      # a damaged run.json: only the plain message
+            restored = None
         return _fail_input(f"run {run_dir.name} has no snapshots" + (
             f" (restored from its record {restored.get('record')}, which keeps no snapshots: "
             "compute it again to draw them)" if isinstance(restored, dict) else ""))
@@ -835,6 +841,7 @@ def _atlas_grid(args):
             raise cfg.ConfigError(f"{flag} {out!r} must end in {suffix}")
         _check_output(flag, out)
     _check_output("--figures", args.figures, folder=True)
+    _check_output("--records", args.records, folder=True)
     if args.budget_hours is not None and not args.budget_hours > 0:
         raise cfg.ConfigError(f"--budget-hours {args.budget_hours} must be > 0")
     return v_imps, thetas, ladder
@@ -870,7 +877,7 @@ def cmd_atlas(args) -> int:
             points = atlas.run(base, workspace, v_imps, thetas, ladder, args.max_n,
                                args.budget_hours * 3600 if args.budget_hours else None,
                                args.workers, args.threads_per_run, not args.quiet,
-                               args.allow_code_change)
+                               args.allow_code_change, records_dir=args.records)
         else:
             path = workspace / "catalog.sqlite"
             if not path.exists():
@@ -962,6 +969,9 @@ def _add_atlas(sub) -> None:
     p.add_argument("--json", help="write the per-point table here (.json)")
     p.add_argument("--markdown", help="write the per-point table here (.md)")
     p.add_argument("--figures", help="write the atlas figures into this folder")
+    p.add_argument("--records", help="run: save each finished run's record into this folder "
+                                     "as it finishes (`pyexp catalog archive`; commit it, so "
+                                     "that the runs outlive the workspace)")
     p.add_argument("--allow-code-change", dest="allow_code_change", action="store_true",
                    help="resume runs whose checkpoints another code revision wrote (recorded)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
@@ -1386,6 +1396,9 @@ def _add_catalog(sub) -> None:
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--stale", action="store_true",
                    help="list: only the runs made by another code revision than the installed one")
+    p.add_argument("--replace", action="store_true",
+                   help="archive: write the workspace's run over a record of the same run id "
+                        "that differs from it (default: keep the record, and name the run)")
     p.set_defaults(func=cmd_catalog)
 
 

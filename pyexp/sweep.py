@@ -137,6 +137,26 @@ def _record_in_catalogue(cat: Catalogue, payload: dict) -> None:
         cat.set_outcomes(record["run_id"], payload["outcomes"])
 
 
+def _save_record(ws: Path, payload: dict, records_dir) -> None:
+    """A done run's record into ``records_dir`` (none given: nothing); a failure (a full disk)
+    is said, not fatal: the run is done and catalogued, and ``pyexp catalog archive`` writes
+    its record later."""
+    from . import archive  # noqa: PLC0415
+
+    if records_dir is None or payload["status"] != "done":
+        return
+    run_dir = Path(ws) / payload["record"]["run_id"]
+    try:
+        state = archive.save_run(run_dir, records_dir)
+    except OSError as exc:
+        print(f"sweep: the record of run {run_dir.name} was not written ({exc}); `pyexp catalog "
+              f"archive {records_dir}` writes it later", file=sys.stderr)
+        return
+    if state == "differs":
+        print(f"sweep: run {run_dir.name} differs from its record in {records_dir}: the record "
+              "is kept (`pyexp catalog archive --replace` writes this run's)", file=sys.stderr)
+
+
 def _done_payload(run_dir: Path):
     done = done_record(run_dir)
     if done is None:
@@ -164,14 +184,16 @@ def _check_memory(configs, workers) -> None:
 def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
           threads_per_run: int = 1, scheduler: str | None = None, retries: int = 2,
           progress: bool = True, recompute_stale: bool = False,
-          allow_code_change: bool = False) -> SweepReport:
+          allow_code_change: bool = False, records_dir=None) -> SweepReport:
     """Computes every configuration not yet done and records all of them in the catalogue.
 
     A run made by another code revision than the installed one (``simulation.is_stale``) counts
     as done unless ``recompute_stale``: then its directory is moved to ``WORKSPACE/superseded/``
     (nothing is deleted) and it is computed again. An unfinished run whose checkpoint another
     revision wrote is started again under ``recompute_stale``, resumed under
-    ``allow_code_change``, and otherwise reported as failed with the reason, uncomputed."""
+    ``allow_code_change``, and otherwise reported as failed with the reason, uncomputed.
+    With ``records_dir`` (a folder), each done run's record (``pyexp.archive``) is saved there as
+    the run is catalogued."""
     from . import simulation  # noqa: PLC0415
 
     if engine not in ("local", "dask"):
@@ -228,6 +250,7 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
                 continue
             if payload is not None:
                 _record_in_catalogue(cat, payload)
+                _save_record(ws, payload, records_dir)
                 records.append(payload["record"])
                 skipped += 1
             else:
@@ -251,6 +274,7 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
                     bar.update()
                     continue
                 _record_in_catalogue(cat, payload)
+                _save_record(ws, payload, records_dir)
                 records.append(payload["record"])
                 if payload["status"] != "done":
                     failed.append((payload["record"]["run_id"], payload["record"].get("error")))

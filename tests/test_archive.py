@@ -5,6 +5,7 @@ there computes nothing again; a record that is damaged, of another run or not do
 import gzip
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -207,3 +208,45 @@ def test_a_figure_of_a_restored_run_says_it_has_no_snapshots_and_why(finished, t
     err = capsys.readouterr().err
     assert f"run {rid} has no snapshots (restored from its record" in err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_sweep_given_a_records_folder_saves_each_run_as_it_finishes(tmp_path, monkeypatch):
+    monkeypatch.setenv("PYEXP_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    seen = []
+    real = archive.save_run
+
+    def spy(run_dir, directory, replace=False):
+        # the records of the runs finished before this one are already there
+        seen.append(sorted(p.name for p in Path(directory).glob("*.json.gz")))
+        return real(run_dir, directory, replace)
+
+    monkeypatch.setattr(archive, "save_run", spy)
+    configs = sweep.grid(BASE, v_imp=[100.0, 200.0])
+    report = sweep.sweep(configs, tmp_path / "ws", workers=1, progress=False,
+                         records_dir=tmp_path / "records")
+    assert report.computed == 2 and report.failed == []
+    assert len(seen) == 2 and len(seen[0]) == 0 and len(seen[1]) == 1
+    assert sorted(p.name for p in (tmp_path / "records").iterdir()) == \
+        sorted(cfg.run_id(c) + ".json.gz" for c in configs)
+
+
+def test_a_record_whose_run_was_computed_again_is_kept_unless_replaced(finished, tmp_path,
+                                                                       capsys):
+    ws, configs = finished
+    other = tmp_path / "ws"
+    shutil.copytree(ws, other)
+    archive.save(other, tmp_path / "records")
+    rid = cfg.run_id(configs[0])
+    before = (tmp_path / "records" / (rid + ".json.gz")).read_bytes()
+    record = json.loads((other / rid / "run.json").read_text())
+    record["wall_seconds"] += 1.0                                 # computed again, elsewhere
+    (other / rid / "run.json").write_text(json.dumps(record, indent=1))
+    assert cli.main(["catalog", "archive", str(tmp_path / "records"), "--workspace", str(other)]) == 0
+    assert f"kept 1 records whose run in the workspace differs" in capsys.readouterr().out
+    assert (tmp_path / "records" / (rid + ".json.gz")).read_bytes() == before
+    assert cli.main(["catalog", "archive", str(tmp_path / "records"), "--workspace", str(other),
+                     "--replace"]) == 0
+    assert "1 written" in capsys.readouterr().out
+    assert json.loads(archive.read_record(tmp_path / "records" / (rid + ".json.gz"))["run.json"]) \
+        ["wall_seconds"] == record["wall_seconds"]

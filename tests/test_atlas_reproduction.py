@@ -40,3 +40,23 @@ def test_only_runs_finished_in_both_are_compared_and_the_changes_are_signed():
     assert "b_a: largest change 2.00e-02 (50 m/s, 5 deg, N = 2000)" in text
     assert "median 1.35 (1.20-1.50)" in text
     assert reproduction.summary([], 3).startswith("none of the 3")
+    same = reproduction.compare(before[:1], [_now("a", 100, 2.0, 0.5, 0.4, "bilobed", 100.0)])
+    assert "b_a: no change in any run" in reproduction.summary(same, 1)
+
+
+def test_the_command_names_a_missing_input_and_a_missing_column(tmp_path, capsys):
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    assert reproduction.main(["--workspace", str(ws), "--before", str(tmp_path / "b.csv"),
+                              "--csv", str(tmp_path / "r.csv")]) == 2
+    assert f"no catalogue {ws / 'catalog.sqlite'}" in capsys.readouterr().err
+    from pyexp.catalogue import Catalogue
+
+    Catalogue(ws / "catalog.sqlite").close()
+    (tmp_path / "b.csv").write_text("run_id,status\nx,done\n")
+    assert reproduction.main(["--workspace", str(ws), "--before", str(tmp_path / "b.csv"),
+                              "--csv", str(tmp_path / "r.csv")]) == 0
+    assert "none of the 1 finished runs" in capsys.readouterr().out
+    assert reproduction.main(["--workspace", str(ws), "--before", str(tmp_path),
+                              "--csv", str(tmp_path / "r.csv")]) == 2
+    assert "no table of the lost workspace" in capsys.readouterr().err

@@ -9,11 +9,15 @@
 # interrupted one resumes from its checkpoint; after a kill (or the end of a session) run the
 # same command again. A step still running on the workspace is not started twice (exit 3).
 # Workspace: runs/atlas ($PYEXP_WORKSPACE overrides it); products are written to
-# analysis/atlas/. The workspace does not outlive its machine: step products writes a record
-# of every finished run into analysis/atlas/records/ (committed), and step restore, the
-# first, puts them into a new workspace, so a fresh clone computes only what is not recorded.
+# analysis/atlas/. The workspace does not outlive its machine: each run's record is written
+# into analysis/atlas/records/ as it finishes (steps earlystop, grid, full; again by
+# products), and step restore, the first, puts them into a new workspace, so a fresh clone
+# computes only what is not recorded. Commit records/ often: a lost machine loses the runs
+# finished since its last commit, and every unfinished run (no checkpoint is recorded).
 #
-# Steps, and their compute on this 2-core machine (measured; README.md has the wall times):
+# Steps, and their compute on 2 cores (measured on the first machine, an Intel Xeon with
+# AVX-512, to 2026-12-17; the machine since then, an AMD EPYC without it, takes ~1.3-1.6 times
+# as long; README.md has the wall times):
 #   restore    the finished runs of records/ into the workspace where it lacks them (seconds;
 #              they have no snapshots or checkpoints)
 #   earlystop  six grid points spanning the classes at 2000 particles (they are grid runs too):
@@ -53,7 +57,8 @@ pyexp() { "$PY" -m pyexp "$@"; }
 # The early stop does NOT stop these runs. On the six points of step earlystop the default
 # criterion missed M_lr at 1e5 s by up to 15 % (4.6 % where a fragment returns at 8.7e4 s), and the
 # one criterion that kept all six within 0.5 % and 0.01 (0.1 %, 0.005 over 20 t_acc, from 30
-# t_acc on) would have saved 18 % of the simulated time (early_stop.csv, README.md). It is
+# t_acc on) would have saved 18 % of the simulated time (before-reset/early_stop.csv, the lost
+# workspace's; README.md). It is
 # enabled only to measure the outcome at each of its checks (every t_acc from contact), and
 # its earliest stop, 1e4 t_acc (1.6e7 s), lies beyond t_end: so every run records its M_lr,
 # b/a, c/a and class at every t_acc to 1e5 s, and any stop criterion can be replayed on it.
@@ -92,18 +97,23 @@ for step in $STEPS; do
         pyexp run --v-imp "${p%%:*}" --theta "${p##*:}" --n 2000 "${SCHEME[@]}" \
           --workspace "$WS" --threads 1 --quiet "${RESUME[@]}"
       done
+      pyexp catalog archive "$here/records" --workspace "$WS"
       "$PY" "$here/early_stop_study.py" --workspace "$WS" --csv "$here/early_stop.csv" ;;
     grid)
       # exit 1: some runs failed (named above; their points say so, the tables are written);
       # the later steps go on, and this script exits 1 at the end. Anything else stops it.
+      # --records: each run's record is written into records/ as the run finishes (commit it:
+      # a workspace lost with its machine then loses only the runs in flight)
       pyexp atlas run "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
         --workers "$WORKERS" --threads-per-run 1 --workspace "$WS" --quiet "${RESUME[@]}" \
+        --records "$here/records" \
         --csv "$here/atlas.csv" || { rc=$?; [ "$rc" -eq 1 ] || exit "$rc"; failed_runs=1; } ;;
     full)
       pyexp run --v-imp 200 --theta 15 --n 100000 "${SCHEME[@]}" \
         --set output.snapshot_times=[0,2000,6000,20000,30000,50000] \
         --set numerics.cfl_particles=interacting \
         --workspace "$WS" --threads "$FULL_THREADS" --quiet "${RESUME[@]}"
+      pyexp catalog archive "$here/records" --workspace "$WS"
       # the study's Fig. 2: the particles on the orbital plane at those times (and at 1e5 s),
       # on one scale, +-300 km about the centre of mass (the bodies start 200 km apart; the
       # elongated remnant is ~300 km long; escaping debris leaves the frame), coloured by the
@@ -123,6 +133,9 @@ for step in $STEPS; do
     products)
       pyexp atlas status "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
         --workspace "$WS" --csv "$here/atlas.csv" --markdown "$here/atlas.md" --figures "$here"
+      # the records of the finished runs, so that they outlive this workspace (step restore):
+      # after the table, so that every run it gives has its record (tests/test_atlas_records.py)
+      pyexp catalog archive "$here/records" --workspace "$WS"
       # every resolution of 200 m/s, 15 deg (the ladder's and the 1e5-particle run), once one
       # has finished (before, the figure of another workspace would be left standing)
       where="v_imp = 200 AND theta_imp = 15 AND t_end = 100000"
@@ -143,16 +156,18 @@ for step in $STEPS; do
         WHERE r.v_imp = 200 AND r.theta_imp = 15 ORDER BY r.n_particles" \
         > "$here/resolution_200_15.txt"
       pyexp catalog --workspace "$WS" export "$here/runs.csv"
-      # the records of the finished runs, so that they outlive this workspace (step restore)
-      pyexp catalog archive "$here/records" --workspace "$WS"
       "$PY" "$here/early_stop_study.py" --workspace "$WS" --csv "$here/early_stop.csv"
       "$PY" "$here/changes.py" --workspace "$WS" --atlas "$here/atlas.csv" \
         --first "$here/first-atlas-2000/atlas.csv" --csv "$here/changes.csv"
+      # (each summary is written under a temporary name and renamed once its script has
+      # succeeded: a failing one stops this script and leaves the committed file as it was)
       "$PY" "$root/analysis/conservation_report.py" --workspace "$WS" \
-        --csv "$here/conservation.csv" | tee "$here/conservation.txt"
+        --csv "$here/conservation.csv" > "$here/conservation.tmp.txt"
+      mv "$here/conservation.tmp.txt" "$here/conservation.txt"; cat "$here/conservation.txt"
       # the runs computed again against those of the workspace lost on 2026-12-17 (before-reset/)
       "$PY" "$here/reproduction.py" --workspace "$WS" --before "$here/before-reset/runs.csv" \
-        --csv "$here/reproduction.csv" | tee "$here/reproduction.txt"
+        --csv "$here/reproduction.csv" > "$here/reproduction.tmp.txt"
+      mv "$here/reproduction.tmp.txt" "$here/reproduction.txt"; cat "$here/reproduction.txt"
       # README.md's generated sections: progress, wall times, classes, changes, every point
       "$PY" "$here/readme_tables.py" --workspace "$WS" --ladder "$LADDER" \
         --budget-hours "$BUDGET_HOURS" ;;

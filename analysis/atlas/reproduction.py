@@ -22,7 +22,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from pyexp.catalogue import Catalogue
+from pyexp.catalogue import Catalogue, CatalogueDamaged
 
 HERE = Path(__file__).resolve().parent
 COMPARED = ("m_lr_ratio", "b_a", "c_a")
@@ -61,10 +61,11 @@ def summary(rows, n_before: int) -> str:
     lines = [f"{len(rows)} of the {n_before} finished runs of the lost workspace computed again: "
              f"the same number of steps in {same_steps}, the same class in {same_class}"]
     for key in COMPARED:
-        changes = [abs(r[f"{key}_change"]) for r in rows if r[f"{key}_change"] is not None]
         worst = max(rows, key=lambda r: abs(r[f"{key}_change"] or 0.0))
-        lines.append(f"  {key}: largest change {max(changes, default=0.0):.2e} ({worst['v_imp']:g} m/s, "
-                     f"{worst['theta_imp']:g} deg, N = {worst['n_particles']})")
+        largest = abs(worst[f"{key}_change"] or 0.0)
+        lines.append(f"  {key}: " + (f"largest change {largest:.2e} ({worst['v_imp']:g} m/s, "
+                                     f"{worst['theta_imp']:g} deg, N = {worst['n_particles']})"
+                                     if largest > 0 else "no change in any run"))
     ratios = [r["wall_now"] / r["wall_before"] for r in rows if r["wall_before"] and r["wall_now"]]
     if ratios:
         lines.append(f"  wall time now / before: median {statistics.median(ratios):.2f} "
@@ -79,21 +80,32 @@ def main(argv=None) -> int:
     ap.add_argument("--csv", default=str(HERE / "reproduction.csv"))
     args = ap.parse_args(argv)
     db = Path(args.workspace) / "catalog.sqlite"
-    if not db.exists() or not Path(args.before).exists():
-        print(f"reproduction: no catalogue {db} or no table {args.before}", file=sys.stderr)
-        return 2
-    with open(args.before, newline="") as f:
-        before = list(csv.DictReader(f))
-    cat = Catalogue(db, readonly=True)
+    for what, path in (("catalogue", db), ("table of the lost workspace", Path(args.before))):
+        if not path.is_file():
+            print(f"reproduction: no {what} {path}", file=sys.stderr)
+            return 2
     try:
-        rows = compare(before, cat.final_table())
-    finally:
-        cat.close()
-    columns = list(rows[0]) if rows else ["run_id"]
-    with open(args.csv, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
+        with open(args.before, newline="") as f:
+            before = list(csv.DictReader(f))
+        cat = Catalogue(db, readonly=True)
+        try:
+            rows = compare(before, cat.final_table())
+        finally:
+            cat.close()
+        columns = list(rows[0]) if rows else ["run_id"]
+        with open(args.csv, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(rows)
+    except KeyError as exc:
+        print(f"reproduction: {args.before} has no column {exc}", file=sys.stderr)
+        return 2
+    except CatalogueDamaged as exc:
+        print(f"reproduction: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"reproduction: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     print(summary(rows, sum(1 for r in before if r.get("status") == "done")))
     return 0
 
