@@ -362,7 +362,8 @@ def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
 def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS, ladder=LADDER,
         max_n: int | None = None, budget_s: float | None = None, workers: int = 2,
         threads_per_run: int = 1, progress: bool = True, allow_code_change: bool = False,
-        on_round=None, records_dir=None) -> list:
+        on_round=None, records_dir=None, deadline: float | None = None,
+        deferred: set | None = None) -> list:
     """Runs the grid at the first two rungs, then refines, round by round, every point that
     is not converged at the rung it needs next, until none needs one or the refinement
     budget ``budget_s`` (seconds; the module's docstring says how it counts and holds across
@@ -370,7 +371,11 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
     tried again in this call; its point says why (``PointStatus.failed``), and the next call
     tries it again. Returns the final statuses. ``on_round(round, statuses)`` is called
     before each round. With ``records_dir``, each finished run's record is saved there as it
-    finishes (``pyexp.archive``)."""
+    finishes (``pyexp.archive``). With ``deadline`` (time.time()), no run starts that would
+    not end by then at its estimated cost (``run_costs``, less the wall time it has already
+    spent); such runs are left for the next call (their ids are added to ``deferred``, a set,
+    where one is given), and the call returns once nothing else can start: a session of known
+    length then ends with no run in flight that it could not finish."""
     from . import sweep as sweep_  # noqa: PLC0415
     from .rundir import workspace_path  # noqa: PLC0415
 
@@ -379,6 +384,7 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         if max_n is not None and n > max_n:
             raise cfg.ConfigError(f"max_n = {max_n} is below the ladder's second rung {n}")
     given_up: dict = {}
+    later: set = set()
     tried: set = set()
     round_no = 0
     while True:
@@ -386,7 +392,8 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         points = status(base, rows, v_imps, thetas, ladder, max_n, budget_s, ws, given_up)
         # the first two rungs of every point in one sweep (all the grid's runs at once, so
         # that the workers are never idle between rungs), then one rung per round
-        todo = _round(base, points, rows, ws, ladder, budget_s, given_up)
+        todo = _round(base, points, rows, ws, ladder, budget_s,
+                      {**given_up, **dict.fromkeys(later)})
         # a run is swept once per call: one that is still wanted after its sweep reported no
         # failure (done, but with no outcome that has a class) would otherwise come back forever
         again = {cfg.run_id(c) for c in todo} & tried
@@ -398,11 +405,20 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
             on_round(round_no, points)
         if not todo:
             return points
+        costs = None
+        if deadline is not None:
+            per_n = run_costs(points, ladder)
+            costs = {cfg.run_id(c): max((per_n.get(c.impact.n_total) or 0.0)
+                                        - _wall_so_far(cfg.run_id(c), rows, ws), 0.0)
+                     for c in todo}
         report = sweep_.sweep(todo, ws, workers=workers, threads_per_run=threads_per_run,
                               progress=progress, allow_code_change=allow_code_change,
-                              records_dir=records_dir)
+                              records_dir=records_dir, deadline=deadline, costs=costs)
         tried.update(cfg.run_id(c) for c in todo)
         given_up.update({rid: err or "no reason recorded" for rid, err in report.failed})
+        later.update(report.deferred or ())
+        if deferred is not None:
+            deferred.update(report.deferred or ())
         round_no += 1
 
 

@@ -842,6 +842,9 @@ def _atlas_grid(args):
         _check_output(flag, out)
     _check_output("--figures", args.figures, folder=True)
     _check_output("--records", args.records, folder=True)
+    if args.deadline_hours is not None and not (math.isfinite(args.deadline_hours)
+                                                and args.deadline_hours > 0):
+        raise cfg.ConfigError(f"--deadline-hours {args.deadline_hours} must be > 0")
     if args.budget_hours is not None and not args.budget_hours > 0:
         raise cfg.ConfigError(f"--budget-hours {args.budget_hours} must be > 0")
     return v_imps, thetas, ladder
@@ -864,6 +867,8 @@ def _print_atlas(points, ladder) -> None:
 
 
 def cmd_atlas(args) -> int:
+    import time
+
     from . import atlas, plots, rundir
     from . import config as cfg
     from .catalogue import Catalogue
@@ -874,10 +879,17 @@ def cmd_atlas(args) -> int:
         workspace = _workspace(args)
         rundir.check_workspace(workspace)
         if args.action == "run":
+            deferred: set = set()
             points = atlas.run(base, workspace, v_imps, thetas, ladder, args.max_n,
                                args.budget_hours * 3600 if args.budget_hours else None,
                                args.workers, args.threads_per_run, not args.quiet,
-                               args.allow_code_change, records_dir=args.records)
+                               args.allow_code_change, records_dir=args.records,
+                               deadline=(time.time() + args.deadline_hours * 3600
+                                         if args.deadline_hours else None), deferred=deferred)
+            if deferred:
+                print(f"{len(deferred)} runs not started: they would not have ended within "
+                      f"--deadline-hours {args.deadline_hours:g} at their estimated cost (the "
+                      "next call starts them)")
         else:
             path = workspace / "catalog.sqlite"
             if not path.exists():
@@ -969,6 +981,10 @@ def _add_atlas(sub) -> None:
     p.add_argument("--json", help="write the per-point table here (.json)")
     p.add_argument("--markdown", help="write the per-point table here (.md)")
     p.add_argument("--figures", help="write the atlas figures into this folder")
+    p.add_argument("--deadline-hours", dest="deadline_hours", type=float,
+                   help="run: start no run that would not end within this many hours from now, "
+                        "at its cost estimated from the finished runs (e.g. the time left in a "
+                        "session whose machine then goes: no run is left half done)")
     p.add_argument("--records", help="run: save each finished run's record into this folder "
                                      "as it finishes (`pyexp catalog archive`; commit it, so "
                                      "that the runs outlive the workspace)")

@@ -91,19 +91,23 @@ class SweepReport:
     records: list
     superseded: list = None       # (run id, where its old directory went) of recomputed stale runs
     stale_kept: list = None       # ids of done runs made by other code, counted as done
+    deferred: list = None         # ids of runs not started: they would not have ended by the deadline
 
 
 def _run_one(config_tables: dict, workspace: str, threads: int, allow_code_change: bool = False,
-             busy_until: float = 0.0) -> dict:
+             busy_until: float = 0.0, start_by: float | None = None) -> dict:
     """Worker side: run one configuration, catalogue off; return its record and outcomes. A
-    run locked by another process is tried again until ``busy_until`` (time.time())."""
+    run locked by another process is tried again until ``busy_until`` (time.time()). A run
+    reached after ``start_by`` (time.time()) is not started: {"status": "deferred"}."""
     from . import config as cfg_  # noqa: PLC0415
     from . import simulation  # noqa: PLC0415
     from .memory import return_freed_memory_to_os  # noqa: PLC0415
 
     _exit_if_orphaned()             # a task still queued when the client died: not started
-    return_freed_memory_to_os()
     conf = cfg_.from_dict(config_tables)
+    if start_by is not None and time.time() > start_by:
+        return {"status": "deferred", "run_id": cfg_.run_id(conf)}
+    return_freed_memory_to_os()
     try:
         result = _when_free(lambda: simulation.run(
             conf, workspace, threads=threads, progress=False, catalogue=False,
@@ -184,7 +188,8 @@ def _check_memory(configs, workers) -> None:
 def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
           threads_per_run: int = 1, scheduler: str | None = None, retries: int = 2,
           progress: bool = True, recompute_stale: bool = False,
-          allow_code_change: bool = False, records_dir=None) -> SweepReport:
+          allow_code_change: bool = False, records_dir=None, deadline: float | None = None,
+          costs: dict | None = None) -> SweepReport:
     """Computes every configuration not yet done and records all of them in the catalogue.
 
     A run made by another code revision than the installed one (``simulation.is_stale``) counts
@@ -193,7 +198,10 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     revision wrote is started again under ``recompute_stale``, resumed under
     ``allow_code_change``, and otherwise reported as failed with the reason, uncomputed.
     With ``records_dir`` (a folder), each done run's record (``pyexp.archive``) is saved there as
-    the run is catalogued."""
+    the run is catalogued. With ``deadline`` (time.time()), a run is not started once it would
+    not end by then: by ``costs`` ({run id: estimated wall seconds still to go}; a run not in
+    it, 0), checked as a worker takes it; such runs are ``deferred`` in the report, neither
+    computed nor failed (a call after the deadline computes them)."""
     from . import simulation  # noqa: PLC0415
 
     if engine not in ("local", "dask"):
@@ -213,7 +221,7 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     for rid in cat.mark_dead_runs(ws):        # 'running' rows of processes that died
         print(f"sweep: run {rid}: its process had died; marked interrupted (resumed below if "
               "it is one of this sweep's)", file=sys.stderr)
-    records, failed, todo, skipped, superseded, stale_kept = [], [], [], 0, [], []
+    records, failed, todo, skipped, superseded, stale_kept, deferred = [], [], [], 0, [], [], []
     try:
         if recompute_stale:
             # runs of these conditions made under an older set-up revision have other ids
@@ -256,13 +264,15 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
             else:
                 todo.append(conf)
         tables = [cfg.resolved_tables(c) for c in todo]
+        start_by = [None if deadline is None else
+                    deadline - float((costs or {}).get(cfg.run_id(c), 0.0)) for c in todo]
         bar = _Bar(progress, len(configs), skipped)
         if engine == "local":
             finished = _local(tables, str(ws), workers, threads_per_run, retries, allow_code_change,
-                              busy_until)
+                              busy_until, start_by)
         else:
             finished = _dask(tables, str(ws), workers, threads_per_run, scheduler, retries,
-                             allow_code_change, busy_until)
+                             allow_code_change, busy_until, start_by)
         # each run is catalogued as it finishes (not when the whole sweep has), so that the
         # catalogue and the progress bar follow a sweep of hours, and an interrupted one loses
         # nothing from its catalogue either
@@ -271,6 +281,10 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
                 conf = todo[i]
                 if isinstance(payload, BaseException):
                     failed.append((cfg.run_id(conf), f"{type(payload).__name__}: {payload}"))
+                    bar.update()
+                    continue
+                if payload["status"] == "deferred":
+                    deferred.append(payload["run_id"])
                     bar.update()
                     continue
                 _record_in_catalogue(cat, payload)
@@ -286,7 +300,8 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         bar.close()
     finally:
         cat.close()
-    return SweepReport(len(configs), skipped, len(todo), failed, records, superseded, stale_kept)
+    return SweepReport(len(configs), skipped, len(todo) - len(deferred), failed, records,
+                       superseded, stale_kept, deferred)
 
 
 class _Bar:
@@ -306,7 +321,8 @@ class _Bar:
             self.bar.close()
 
 
-def _local(tables, workspace, workers, threads, retries, allow_code_change=False, busy_until=0.0):
+def _local(tables, workspace, workers, threads, retries, allow_code_change=False, busy_until=0.0,
+           start_by=None):
     """A process pool (spawned processes: OpenMP does not survive fork), yielding (index,
     record or exception) as the runs finish. A broken pool (a lost worker) is rebuilt and the
     unfinished runs resubmitted, up to ``retries`` times."""
@@ -319,7 +335,7 @@ def _local(tables, workspace, workers, threads, retries, allow_code_change=False
         with ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                  initializer=_worker_init, initargs=(threads, os.getpid())) as pool:
             futures = {pool.submit(_run_one, tables[i], workspace, threads, allow_code_change,
-                                   busy_until): i
+                                   busy_until, start_by[i] if start_by else None): i
                        for i in pending}
             lost = []
             try:
@@ -435,7 +451,7 @@ def _exit_if_orphaned() -> None:
 
 
 def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_change=False,
-          busy_until=0.0):
+          busy_until=0.0, start_by=None):
     from dask.distributed import Client, LocalCluster  # noqa: PLC0415
     from dask.distributed import as_completed as as_completed_dask  # noqa: PLC0415
 
@@ -457,7 +473,7 @@ def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_ch
         client = Client(cluster)
     try:
         futures = {client.submit(_run_one, t, workspace, threads, allow_code_change, busy_until,
-                                 retries=retries, pure=False,
+                                 start_by[i] if start_by else None, retries=retries, pure=False,
                                  key=f"run-{cfg.run_id(cfg.from_dict(t))}"): i
                    for i, t in enumerate(tables)}
         for fut in as_completed_dask(futures):

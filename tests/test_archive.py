@@ -250,3 +250,4 @@ def test_a_record_whose_run_was_computed_again_is_kept_unless_replaced(finished,
     assert "1 written" in capsys.readouterr().out
     assert json.loads(archive.read_record(tmp_path / "records" / (rid + ".json.gz"))["run.json"]) \
         ["wall_seconds"] == record["wall_seconds"]
+

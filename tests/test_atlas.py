@@ -190,6 +190,9 @@ def test_cli_status_and_bad_input(tmp_path, fake_sweep, capsys):
     for bad, message in [(["--ladder", "4000,2000"], "--ladder"), (["--max-n", "1000"], "--max-n"),
                          (["--csv", "x.txt"], "--csv"), (["--markdown", "x.csv"], "--markdown"),
                          (["--budget-hours", "0"], "--budget-hours"),
+                         (["--deadline-hours", "0"], "--deadline-hours 0.0 must be > 0"),
+                         (["--deadline-hours", "nan"], "--deadline-hours nan must be > 0"),
+                         (["--records", str(tmp_path / "a.csv")], "is a file, not a folder"),
                          (["--v-imp", "fast"], "--v-imp")]:
         fake_sweep.clear()
         assert cli.main(["atlas", "run", "--workspace", ws] + bad) == 2
@@ -500,3 +503,48 @@ def test_grid_edges_of_a_level_skip_missing_and_non_finite_values():
     # the None and NaN neighbours make none
     assert edges == {((112.5, 7.5), (112.5, 12.5))}
     assert plots.grid_edges({}, 0.4, [100.0], [10.0]) == []
+
+
+def test_a_deadline_defers_the_runs_that_would_not_end_by_it_and_the_call_returns(
+        tmp_path, monkeypatch):
+    import time
+
+    walls = {2000: 100.0, 4000: 300.0}
+    seen = []
+
+    def fake(configs, workspace, deadline=None, costs=None, **kwargs):
+        # as the sweep does: a run whose estimated cost would take it past the deadline waits
+        seen.append((deadline, dict(costs or {})))
+        cat = Catalogue(workspace / "catalog.sqlite")
+        late = []
+        try:
+            for c in configs:
+                rid = cfg.run_id(c)
+                if deadline is not None and time.time() + (costs or {}).get(rid, 0.0) > deadline:
+                    late.append(rid)
+                    continue
+                key = (c.impact.v_imp, c.impact.theta_imp, c.impact.n_total)
+                cat.upsert_run({"run_id": rid, "v_imp": key[0], "theta_imp": key[1],
+                                "n_particles": key[2], "status": "done",
+                                "wall_seconds": walls.get(key[2], 900.0)})
+                cat.set_outcomes(rid, [_law(*key)])
+        finally:
+            cat.close()
+        return sweep_mod.SweepReport(len(configs), 0, len(configs) - len(late), [], [],
+                                     deferred=late)
+
+    monkeypatch.setattr(sweep_mod, "sweep", fake)
+    grid = dict(v_imps=(100.0, 200.0), thetas=(15.0, 30.0), progress=False)
+    atlas.run(cfg.RunConfig(), tmp_path, max_n=4000, **grid)       # the first two rungs
+    assert seen[-1] == (None, {})
+    deferred = set()
+    points = atlas.run(cfg.RunConfig(), tmp_path, deadline=time.time() + 600.0,
+                       deferred=deferred, **grid)
+    # 8000 costs 300 s (4000's median) x 2^(4/3) = 756 s: past a deadline 600 s away
+    refine = {p.run_ids[8000] for p in points if p.next_n == 8000}
+    assert len(refine) == 2 and deferred == refine
+    assert all(abs(c - 300.0 * 2 ** (4 / 3)) < 1e-6 for c in seen[-1][1].values())
+    assert all("failed" not in p.reason for p in points)
+    points = atlas.run(cfg.RunConfig(), tmp_path, deadline=time.time() + 3600.0, **grid)
+    assert all(p.next_n != 8000 for p in points) and all(8000 in p.classes for p in points
+                                                         if p.run_ids[8000] in refine)

@@ -86,3 +86,16 @@ def test_the_default_steps_restore_the_committed_records_first_and_products_writ
     done, calls, _ = _run(tmp_path, 0, steps="restore grid")
     assert done.returncode == 0 and calls[0].startswith("-m pyexp atlas run")
     assert 'STEPS="${STEPS:-restore ' in SCRIPT.read_text()       # the default's first step
+
+
+def test_a_deadline_reaches_the_grid_only_when_given(tmp_path):
+    done, calls, _ = _run(tmp_path, 0, steps="grid")
+    assert done.returncode == 0 and "--deadline-hours" not in calls[0]
+    shutil.rmtree(tmp_path / "analysis")
+    (tmp_path / "calls.log").unlink()
+    os.environ["DEADLINE_HOURS"] = "2.5"
+    try:
+        done, calls, _ = _run(tmp_path, 0, steps="grid")
+    finally:
+        del os.environ["DEADLINE_HOURS"]
+    assert done.returncode == 0 and "--deadline-hours 2.5" in calls[0]

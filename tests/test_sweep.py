@@ -135,3 +135,17 @@ def test_a_failure_while_cataloguing_stops_the_queued_runs(env, monkeypatch):
     assert multiprocessing.active_children() == []
     done = sum(done_record(d) is not None for d in env.glob("*/"))
     assert 1 <= done <= 4, done
+
+
+def test_a_sweep_starts_no_run_that_would_not_end_by_its_deadline(env):
+    configs = sweep.grid(BASE, v_imp=[100.0, 200.0])
+    late = sweep.sweep(configs, env, workers=1, progress=False, deadline=time.time() - 1.0)
+    assert sorted(late.deferred) == sorted(cfg.run_id(c) for c in configs)
+    assert late.computed == 0 and late.failed == []
+    assert not [p for p in env.iterdir() if p.is_dir()]                 # nothing begun
+    costs = {cfg.run_id(configs[0]): 7200.0}                     # two hours: past the deadline
+    report = sweep.sweep(configs, env, workers=1, progress=False,
+                         deadline=time.time() + 3600.0, costs=costs)
+    assert report.deferred == [cfg.run_id(configs[0])] and report.computed == 1
+    runs, _ = _rows(env)
+    assert [r["run_id"] for r in runs] == [cfg.run_id(configs[1])]

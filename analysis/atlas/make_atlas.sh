@@ -104,9 +104,11 @@ for step in $STEPS; do
       # the later steps go on, and this script exits 1 at the end. Anything else stops it.
       # --records: each run's record is written into records/ as the run finishes (commit it:
       # a workspace lost with its machine then loses only the runs in flight)
+      # DEADLINE_HOURS (e.g. the time left before the machine goes): start no run that would
+      # not end by then, at its cost estimated from the finished runs; the rest wait
       pyexp atlas run "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
         --workers "$WORKERS" --threads-per-run 1 --workspace "$WS" --quiet "${RESUME[@]}" \
-        --records "$here/records" \
+        --records "$here/records" ${DEADLINE_HOURS:+--deadline-hours "$DEADLINE_HOURS"} \
         --csv "$here/atlas.csv" || { rc=$?; [ "$rc" -eq 1 ] || exit "$rc"; failed_runs=1; } ;;
     full)
       pyexp run --v-imp 200 --theta 15 --n 100000 "${SCHEME[@]}" \
