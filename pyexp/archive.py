@@ -120,11 +120,12 @@ def save_run(run_dir, directory, replace: bool = False) -> str:
     target = directory / (run_dir.name + _SUFFIX)
     state = "written"
     if target.exists():
-        if _content(target) == record:
+        content = _content(target)
+        if content == record:
             return "unchanged"
-        if not replace:
+        if content is not None and not replace:
             return "differs"
-        state = "replaced"
+        state = "replaced"             # asked to, or the record there cannot be read
     directory.mkdir(parents=True, exist_ok=True)
     tmp = temporary_name(target)
     tmp.write_bytes(_encoded(record))

@@ -322,12 +322,14 @@ def _catalogue_rows(ws: Path) -> list:
         cat.close()
 
 
-def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
+def _round(base, points, rows, ws, ladder, budget_s, given_up, later=frozenset()) -> list:
     """The configurations of the next round: every wanted run at the first two rungs, the
     refinement runs already started, and as many new refinement runs as the rest of the
     budget pays for once the started ones have their estimated cost (at least one while no
-    run is started and some budget is left); none a sweep of this call gave up on."""
-    first, started, new = [], [], []
+    run is started and some budget is left); none a sweep of this call gave up on, and none
+    it deferred (``later``: past its deadline), though a deferred run already started keeps
+    its estimated cost reserved, as it will be finished by a later call."""
+    first, started, held, new = [], [], [], []
     for p in points:
         if p.next_n is None:
             continue
@@ -336,10 +338,11 @@ def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
             if rid in given_up:
                 continue
             if n in tuple(ladder)[:2]:
-                first.append(conf)
+                if rid not in later:
+                    first.append(conf)
             elif _started(rid, rows, ws):
-                started.append(conf)
-            else:
+                (held if rid in later else started).append(conf)
+            elif rid not in later:
                 new.append(conf)
     order = (lambda c: (c.impact.n_total, c.impact.v_imp, c.impact.theta_imp))
     new.sort(key=order)
@@ -348,11 +351,11 @@ def _round(base, points, rows, ws, ladder, budget_s, given_up) -> list:
         costs = run_costs(points, ladder)
         left = budget_s - refinement_spent(points, rows, ladder, ws) - sum(
             max((costs.get(c.impact.n_total) or 0.0) - _wall_so_far(cfg.run_id(c), rows, ws), 0.0)
-            for c in started)
+            for c in started + held)
         take, total = 0, 0.0
         for conf in new:
             cost = costs.get(conf.impact.n_total) or 0.0
-            if (take or started) and total + cost > left:
+            if (take or started or held) and total + cost > left:
                 break
             take, total = take + 1, total + cost
         new = new[:take]
@@ -372,10 +375,10 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
     tries it again. Returns the final statuses. ``on_round(round, statuses)`` is called
     before each round. With ``records_dir``, each finished run's record is saved there as it
     finishes (``pyexp.archive``). With ``deadline`` (time.time()), no run starts that would
-    not end by then at its estimated cost (``run_costs``, less the wall time it has already
-    spent); such runs are left for the next call (their ids are added to ``deferred``, a set,
-    where one is given), and the call returns once nothing else can start: a session of known
-    length then ends with no run in flight that it could not finish."""
+    not end by then at its estimated cost (``deadline_costs``); such runs are left for the
+    next call (their ids are added to ``deferred``, a set, where one is given), and the call
+    returns once nothing else can start: a session of known length then ends with few runs
+    in flight (a run may still take longer than its estimate)."""
     from . import sweep as sweep_  # noqa: PLC0415
     from .rundir import workspace_path  # noqa: PLC0415
 
@@ -392,8 +395,7 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         points = status(base, rows, v_imps, thetas, ladder, max_n, budget_s, ws, given_up)
         # the first two rungs of every point in one sweep (all the grid's runs at once, so
         # that the workers are never idle between rungs), then one rung per round
-        todo = _round(base, points, rows, ws, ladder, budget_s,
-                      {**given_up, **dict.fromkeys(later)})
+        todo = _round(base, points, rows, ws, ladder, budget_s, given_up, later)
         # a run is swept once per call: one that is still wanted after its sweep reported no
         # failure (done, but with no outcome that has a class) would otherwise come back forever
         again = {cfg.run_id(c) for c in todo} & tried
@@ -405,12 +407,7 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
             on_round(round_no, points)
         if not todo:
             return points
-        costs = None
-        if deadline is not None:
-            per_n = run_costs(points, ladder)
-            costs = {cfg.run_id(c): max((per_n.get(c.impact.n_total) or 0.0)
-                                        - _wall_so_far(cfg.run_id(c), rows, ws), 0.0)
-                     for c in todo}
+        costs = None if deadline is None else deadline_costs(todo, points, ladder, ws)
         report = sweep_.sweep(todo, ws, workers=workers, threads_per_run=threads_per_run,
                               progress=progress, allow_code_change=allow_code_change,
                               records_dir=records_dir, deadline=deadline, costs=costs)
@@ -420,6 +417,31 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         if deferred is not None:
             deferred.update(report.deferred or ())
         round_no += 1
+
+
+#: the factor on a run's estimated cost (the median of the finished runs at its N) against a
+#: deadline: the walls of runs at one N spread by ~2-3x (2-7 min at 2000 particles), so the
+#: median alone would let about half the runs started near the deadline overrun it
+DEADLINE_COST_FACTOR = 1.5
+
+
+def deadline_costs(configs, points, ladder=LADDER, workspace=None) -> dict:
+    """{run id: estimated wall seconds still to go} of ``configs`` for a deadline:
+    DEADLINE_COST_FACTOR x the cost at its N (``run_costs``), times the fraction of its
+    simulated time still to run where its run directory says how far it got (a resumed run).
+    A run of an N whose cost cannot be estimated (nothing has finished at any N) is left out:
+    it is started until the deadline itself."""
+    per_n = run_costs(points, ladder)
+    out = {}
+    for conf in configs:
+        rid, cost = cfg.run_id(conf), per_n.get(conf.impact.n_total)
+        if cost is None:
+            continue
+        record = _run_record(workspace, rid) or {}
+        t, t_end = record.get("t"), record.get("t_end") or conf.output.t_end
+        done = min(max(float(t) / float(t_end), 0.0), 1.0) if t and t_end else 0.0
+        out[rid] = DEADLINE_COST_FACTOR * cost * (1.0 - done)
+    return out
 
 
 #: how a run's cost grows with N where no run at that N has finished yet: N particles times

@@ -888,8 +888,8 @@ def cmd_atlas(args) -> int:
                                          if args.deadline_hours else None), deferred=deferred)
             if deferred:
                 print(f"{len(deferred)} runs not started: they would not have ended within "
-                      f"--deadline-hours {args.deadline_hours:g} at their estimated cost (the "
-                      "next call starts them)")
+                      f"--deadline-hours {args.deadline_hours:g} at their estimated cost (a "
+                      "later call with time for them starts them)")
         else:
             path = workspace / "catalog.sqlite"
             if not path.exists():
@@ -983,8 +983,9 @@ def _add_atlas(sub) -> None:
     p.add_argument("--figures", help="write the atlas figures into this folder")
     p.add_argument("--deadline-hours", dest="deadline_hours", type=float,
                    help="run: start no run that would not end within this many hours from now, "
-                        "at its cost estimated from the finished runs (e.g. the time left in a "
-                        "session whose machine then goes: no run is left half done)")
+                        "at 1.5 times its cost estimated from the finished runs (e.g. the time "
+                        "left before the machine goes, so that few runs are left half done; "
+                        "while nothing has finished, runs start until the deadline itself)")
     p.add_argument("--records", help="run: save each finished run's record into this folder "
                                      "as it finishes (`pyexp catalog archive`; commit it, so "
                                      "that the runs outlive the workspace)")

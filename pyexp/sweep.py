@@ -263,10 +263,15 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
                 skipped += 1
             else:
                 todo.append(conf)
-        tables = [cfg.resolved_tables(c) for c in todo]
         start_by = [None if deadline is None else
                     deadline - float((costs or {}).get(cfg.run_id(c), 0.0)) for c in todo]
-        bar = _Bar(progress, len(configs), skipped)
+        # the runs already too late are deferred here, without a worker to start
+        late = [i for i, by in enumerate(start_by) if by is not None and time.time() > by]
+        deferred += [cfg.run_id(todo[i]) for i in late]
+        todo = [c for i, c in enumerate(todo) if i not in set(late)]
+        start_by = [by for i, by in enumerate(start_by) if i not in set(late)]
+        tables = [cfg.resolved_tables(c) for c in todo]
+        bar = _Bar(progress, len(configs), skipped + len(late))
         if engine == "local":
             finished = _local(tables, str(ws), workers, threads_per_run, retries, allow_code_change,
                               busy_until, start_by)
@@ -300,8 +305,8 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         bar.close()
     finally:
         cat.close()
-    return SweepReport(len(configs), skipped, len(todo) - len(deferred), failed, records,
-                       superseded, stale_kept, deferred)
+    return SweepReport(len(configs), skipped, len(todo) - (len(deferred) - len(late)), failed,
+                       records, superseded, stale_kept, deferred)
 
 
 class _Bar:

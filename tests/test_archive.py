@@ -243,7 +243,7 @@ def test_a_record_whose_run_was_computed_again_is_kept_unless_replaced(finished,
     record["wall_seconds"] += 1.0                                 # computed again, elsewhere
     (other / rid / "run.json").write_text(json.dumps(record, indent=1))
     assert cli.main(["catalog", "archive", str(tmp_path / "records"), "--workspace", str(other)]) == 0
-    assert f"kept 1 records whose run in the workspace differs" in capsys.readouterr().out
+    assert "kept 1 records whose run in the workspace differs" in capsys.readouterr().out
     assert (tmp_path / "records" / (rid + ".json.gz")).read_bytes() == before
     assert cli.main(["catalog", "archive", str(tmp_path / "records"), "--workspace", str(other),
                      "--replace"]) == 0
@@ -251,3 +251,13 @@ def test_a_record_whose_run_was_computed_again_is_kept_unless_replaced(finished,
     assert json.loads(archive.read_record(tmp_path / "records" / (rid + ".json.gz"))["run.json"]) \
         ["wall_seconds"] == record["wall_seconds"]
 
+
+def test_a_record_that_cannot_be_read_is_written_again(finished, tmp_path):
+    ws, configs = finished
+    archive.save(ws, tmp_path / "records")
+    bad = tmp_path / "records" / (cfg.run_id(configs[0]) + ".json.gz")
+    good = bad.read_bytes()
+    bad.write_bytes(good[: len(good) // 2])                      # a truncated copy
+    again = archive.save(ws, tmp_path / "records")
+    assert cfg.run_id(configs[0]) in again.written and again.differs == []
+    assert bad.read_bytes() == good

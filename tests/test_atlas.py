@@ -540,11 +540,54 @@ def test_a_deadline_defers_the_runs_that_would_not_end_by_it_and_the_call_return
     deferred = set()
     points = atlas.run(cfg.RunConfig(), tmp_path, deadline=time.time() + 600.0,
                        deferred=deferred, **grid)
-    # 8000 costs 300 s (4000's median) x 2^(4/3) = 756 s: past a deadline 600 s away
+    # 8000 costs 1.5 x 300 s (4000's median) x 2^(4/3) = 1134 s: past a deadline 600 s away
     refine = {p.run_ids[8000] for p in points if p.next_n == 8000}
     assert len(refine) == 2 and deferred == refine
-    assert all(abs(c - 300.0 * 2 ** (4 / 3)) < 1e-6 for c in seen[-1][1].values())
+    assert all(abs(c - atlas.DEADLINE_COST_FACTOR * 300.0 * 2 ** (4 / 3)) < 1e-6
+               for c in seen[-1][1].values())
     assert all("failed" not in p.reason for p in points)
     points = atlas.run(cfg.RunConfig(), tmp_path, deadline=time.time() + 3600.0, **grid)
     assert all(p.next_n != 8000 for p in points) and all(8000 in p.classes for p in points
                                                          if p.run_ids[8000] in refine)
+
+
+def test_deadline_costs_scale_the_median_and_count_only_what_a_resumed_run_has_left(tmp_path):
+    points = [atlas.PointStatus(100.0, t) for t in (15.0, 30.0)]
+    for p, wall in zip(points, (100.0, 300.0)):
+        p.outcomes[2000] = {"wall_seconds": wall}
+    base = cfg.RunConfig()
+    fresh, resumed = (atlas.point_configs(base, 200.0, t, (2000, 4000)) for t in (15.0, 30.0))
+    rid = cfg.run_id(resumed[2000])
+    (tmp_path / rid).mkdir()
+    (tmp_path / rid / "run.json").write_text(json.dumps({"t": 2.5e4, "t_end": 1e5}))
+    costs = atlas.deadline_costs([fresh[2000], resumed[2000], fresh[4000]], points,
+                                 (2000, 4000), tmp_path)
+    median = 200.0
+    assert costs[cfg.run_id(fresh[2000])] == pytest.approx(atlas.DEADLINE_COST_FACTOR * median)
+    assert costs[rid] == pytest.approx(atlas.DEADLINE_COST_FACTOR * median * 0.75)
+    assert costs[cfg.run_id(fresh[4000])] == pytest.approx(
+        atlas.DEADLINE_COST_FACTOR * median * 2 ** (4 / 3))
+    assert atlas.deadline_costs([fresh[2000]], [atlas.PointStatus(1.0, 1.0)], (2000, 4000)) == {}
+
+
+def test_a_deferred_run_already_started_keeps_its_share_of_the_budget(tmp_path, monkeypatch):
+    # (100, 15) and (100, 30) want 8000 (estimated 100 s x 2^(4/3) = 252 s); the first has
+    # begun (a checkpoint) and was deferred: the budget left pays for no new run beside it
+    walls = {2000: 100.0, 4000: 100.0}
+    _scripted_sweep(monkeypatch, None, wall=lambda c: walls.get(c.impact.n_total, 100.0))
+    base = cfg.RunConfig()
+    grid = dict(v_imps=(100.0,), thetas=(15.0, 30.0), ladder=(2000, 4000, 8000))
+    atlas.run(base, tmp_path, max_n=4000, progress=False, **grid)
+    rows = atlas._catalogue_rows(tmp_path)
+    points = atlas.status(base, rows, ladder=grid["ladder"], v_imps=grid["v_imps"],
+                          thetas=grid["thetas"])
+    wanting = [p for p in points if p.next_n == 8000]
+    assert len(wanting) == 2
+    begun = wanting[0].run_ids[8000]
+    (tmp_path / begun).mkdir()
+    (tmp_path / begun / "checkpoint.hdf5").write_bytes(b"")
+    budget = 300.0                                       # one run's estimate, not two
+    todo = atlas._round(base, points, rows, tmp_path, grid["ladder"], budget, {}, {begun})
+    assert todo == []                                    # the other must not take its place
+    todo = atlas._round(base, points, rows, tmp_path, grid["ladder"], budget, {})
+    assert [cfg.run_id(c) for c in todo] == [begun]      # not deferred: it is finished first

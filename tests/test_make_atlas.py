@@ -88,14 +88,25 @@ def test_the_default_steps_restore_the_committed_records_first_and_products_writ
     assert 'STEPS="${STEPS:-restore ' in SCRIPT.read_text()       # the default's first step
 
 
-def test_a_deadline_reaches_the_grid_only_when_given(tmp_path):
-    done, calls, _ = _run(tmp_path, 0, steps="grid")
+def test_a_deadline_reaches_the_grid_only_when_given_and_skips_the_full_run(tmp_path,
+                                                                           monkeypatch):
+    monkeypatch.delenv("DEADLINE_HOURS", raising=False)
+    done, calls, _ = _run(tmp_path, 0, steps="grid full")
     assert done.returncode == 0 and "--deadline-hours" not in calls[0]
+    assert any(c.startswith("-m pyexp run --v-imp 200 --theta 15 --n 100000") for c in calls)
     shutil.rmtree(tmp_path / "analysis")
     (tmp_path / "calls.log").unlink()
-    os.environ["DEADLINE_HOURS"] = "2.5"
-    try:
-        done, calls, _ = _run(tmp_path, 0, steps="grid")
-    finally:
-        del os.environ["DEADLINE_HOURS"]
-    assert done.returncode == 0 and "--deadline-hours 2.5" in calls[0]
+    monkeypatch.setenv("DEADLINE_HOURS", "2.5")
+    done, calls, _ = _run(tmp_path, 0, steps="grid full")
+    assert done.returncode == 0, done.stderr
+    hours = float(calls[0].split("--deadline-hours ")[1].split()[0])
+    assert 2.49 < hours <= 2.5                       # counted from the script's start
+    assert not any(c.startswith("-m pyexp run") for c in calls)
+    assert "step full skipped" in done.stdout
+
+
+def test_a_bad_deadline_is_refused_before_any_step(tmp_path, monkeypatch):
+    monkeypatch.setenv("DEADLINE_HOURS", "soon")
+    done, calls, _ = _run(tmp_path, 0, steps="grid")
+    assert done.returncode == 2 and "DEADLINE_HOURS=soon must be a number of hours" in done.stderr
+    assert calls == []

@@ -66,6 +66,15 @@ SCHEME=(--t-end 1e5 --set late_phase.enabled=true
         --set early_stop.enabled=true --set early_stop.min_time_t_acc=10000)
 RESUME=(--allow-code-change)        # a run interrupted under one commit resumes under the next
 LADDER="${LADDER:-2000,4000,8000,16000}"
+# DEADLINE_HOURS (e.g. the time left before the machine goes) counts from this script's start
+if [ -n "${DEADLINE_HOURS:-}" ]; then
+  [[ $DEADLINE_HOURS =~ ^[0-9]*[.]?[0-9]+$ ]] || {
+    echo "make_atlas.sh: DEADLINE_HOURS=$DEADLINE_HOURS must be a number of hours" >&2; exit 2; }
+  deadline_at=$(awk -v h="$DEADLINE_HOURS" -v now="$(date +%s)" 'BEGIN { printf "%d", now + h * 3600 }')
+fi
+hours_left() {
+  awk -v at="$deadline_at" -v now="$(date +%s)" 'BEGIN { x = (at - now) / 3600; printf "%.4f", (x > 0.0001 ? x : 0.0001) }'
+}
 
 for step in $STEPS; do
   echo "== $step ($(date -u +%FT%TZ))"
@@ -104,13 +113,20 @@ for step in $STEPS; do
       # the later steps go on, and this script exits 1 at the end. Anything else stops it.
       # --records: each run's record is written into records/ as the run finishes (commit it:
       # a workspace lost with its machine then loses only the runs in flight)
-      # DEADLINE_HOURS (e.g. the time left before the machine goes): start no run that would
-      # not end by then, at its cost estimated from the finished runs; the rest wait
+      # with DEADLINE_HOURS: start no run that would not end by then, at 1.5 times its cost
+      # estimated from the finished runs; the rest wait for a later call
+      deadline=()
+      if [ -n "${deadline_at:-}" ]; then deadline=(--deadline-hours "$(hours_left)"); fi
       pyexp atlas run "${SCHEME[@]}" --ladder "$LADDER" --budget-hours "$BUDGET_HOURS" \
         --workers "$WORKERS" --threads-per-run 1 --workspace "$WS" --quiet "${RESUME[@]}" \
-        --records "$here/records" ${DEADLINE_HOURS:+--deadline-hours "$DEADLINE_HOURS"} \
+        --records "$here/records" "${deadline[@]}" \
         --csv "$here/atlas.csv" || { rc=$?; [ "$rc" -eq 1 ] || exit "$rc"; failed_runs=1; } ;;
     full)
+      if [ -n "${deadline_at:-}" ]; then
+        echo "make_atlas.sh: step full skipped: the 1e5-particle run takes ~24 h of one thread," \
+          "past DEADLINE_HOURS=$DEADLINE_HOURS"
+        continue
+      fi
       pyexp run --v-imp 200 --theta 15 --n 100000 "${SCHEME[@]}" \
         --set output.snapshot_times=[0,2000,6000,20000,30000,50000] \
         --set numerics.cfl_particles=interacting \
