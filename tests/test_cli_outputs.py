@@ -94,3 +94,37 @@ def test_a_writable_output_passes_the_check(tmp_path):
     cli._check_output("--out", tmp_path / "new" / "deeper" / "x.csv")     # folders made later
     cli._check_output("--out", tmp_path / "figs", folder=True)
     cli._check_output("--out", None)
+
+
+def test_odds_whose_figure_fails_after_the_compute_is_a_message_and_exit_1(tmp_path, monkeypatch,
+                                                                           capsys):
+    from pyexp import plots
+
+    def disk_full(results, path, *args, **kwargs):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(plots, "odds_figure", disk_full)
+    out = tmp_path / "o"
+    assert cli.main(["odds", "--synthetic", "e=0.1,i=0.1", "--n-orbits", "20", "--quiet",
+                     "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert f"pyexp odds: {out / 'odds.png'}: No space left on device" in err
+    assert "Traceback" not in err
+    assert (out / "odds.csv").exists()               # what was written before it is kept
+
+
+def test_qstar_whose_table_fails_during_the_search_is_a_message_and_exit_1(tmp_path, monkeypatch,
+                                                                           capsys):
+    def search(*args, on_run=None, **kwargs):
+        on_run({"runs": []})                         # the JSON after the first run
+
+    def disk_full(result, path):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(qstar, "qstar", search)
+    monkeypatch.setattr(qstar, "write_result", disk_full)
+    out = tmp_path / "q.json"
+    assert cli.main(["qstar", "--v-imp", "3000", "--theta", "45", "--n-target", "3000",
+                     "--out", str(out), "--workspace", str(tmp_path / "ws"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert f"pyexp qstar: {out}: No space left on device" in err and "Traceback" not in err
