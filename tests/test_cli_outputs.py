@@ -73,44 +73,32 @@ def test_an_output_that_fails_when_written_is_a_message_and_exit_1(tmp_path, mon
     assert f"pyexp observed: {out}: No space left on device" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command, figure, kept", [
+    ("velocities", "speed_figure", "speeds-*.csv"),
+    ("odds", "odds_figure", "odds.csv"),
+])
 def test_a_figure_that_fails_after_the_compute_is_a_message_and_exit_1(tmp_path, monkeypatch,
-                                                                      capsys):
+                                                                      capsys, command, figure,
+                                                                      kept):
     from pyexp import plots
 
-    def disk_full(dists, path, *args, **kwargs):
+    def disk_full(data, path, *args, **kwargs):
         raise OSError(28, "No space left on device", str(path))
 
-    monkeypatch.setattr(plots, "speed_figure", disk_full)
+    monkeypatch.setattr(plots, figure, disk_full)
     out = tmp_path / "v"
-    assert cli.main(["velocities", "--synthetic", "e=0.1,i=0.1", "--n-orbits", "20", "--quiet",
+    assert cli.main([command, "--synthetic", "e=0.1,i=0.1", "--n-orbits", "20", "--quiet",
                      "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert "pyexp velocities: " in err and ".png: No space left on device" in err
+    assert f"pyexp {command}: " in err and ".png: No space left on device" in err
     assert "Traceback" not in err
-    assert list(out.glob("speeds-*.csv"))            # what was written before it is kept
+    assert list(out.glob(kept))                      # what was written before it is kept
 
 
 def test_a_writable_output_passes_the_check(tmp_path):
     cli._check_output("--out", tmp_path / "new" / "deeper" / "x.csv")     # folders made later
     cli._check_output("--out", tmp_path / "figs", folder=True)
     cli._check_output("--out", None)
-
-
-def test_odds_whose_figure_fails_after_the_compute_is_a_message_and_exit_1(tmp_path, monkeypatch,
-                                                                           capsys):
-    from pyexp import plots
-
-    def disk_full(results, path, *args, **kwargs):
-        raise OSError(28, "No space left on device", str(path))
-
-    monkeypatch.setattr(plots, "odds_figure", disk_full)
-    out = tmp_path / "o"
-    assert cli.main(["odds", "--synthetic", "e=0.1,i=0.1", "--n-orbits", "20", "--quiet",
-                     "--out", str(out)]) == 1
-    err = capsys.readouterr().err
-    assert f"pyexp odds: {out / 'odds.png'}: No space left on device" in err
-    assert "Traceback" not in err
-    assert (out / "odds.csv").exists()               # what was written before it is kept
 
 
 def test_qstar_whose_table_fails_during_the_search_is_a_message_and_exit_1(tmp_path, monkeypatch,
