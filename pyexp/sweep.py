@@ -266,10 +266,11 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
         start_by = [None if deadline is None else
                     deadline - float((costs or {}).get(cfg.run_id(c), 0.0)) for c in todo]
         # the runs already too late are deferred here, without a worker to start
-        late = [i for i, by in enumerate(start_by) if by is not None and time.time() > by]
-        deferred += [cfg.run_id(todo[i]) for i in late]
-        todo = [c for i, c in enumerate(todo) if i not in set(late)]
-        start_by = [by for i, by in enumerate(start_by) if i not in set(late)]
+        now = time.time()
+        late = {i for i, by in enumerate(start_by) if by is not None and now > by}
+        deferred += [cfg.run_id(todo[i]) for i in sorted(late)]
+        todo = [c for i, c in enumerate(todo) if i not in late]
+        start_by = [by for i, by in enumerate(start_by) if i not in late]
         tables = [cfg.resolved_tables(c) for c in todo]
         bar = _Bar(progress, len(configs), skipped + len(late))
         if engine == "local":
