@@ -261,3 +261,22 @@ def test_a_record_that_cannot_be_read_is_written_again(finished, tmp_path):
     again = archive.save(ws, tmp_path / "records")
     assert cfg.run_id(configs[0]) in again.written and again.differs == []
     assert bad.read_bytes() == good
+
+
+def test_the_demo_of_a_restored_run_says_it_has_no_snapshots(tmp_path, monkeypatch, capsys):
+    """`pyexp demo` finds its run in the catalogue; restored from a record, that run has no
+    snapshots, so the demo says so instead of drawing from the last snapshot (an IndexError)."""
+    monkeypatch.setenv("PYEXP_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    demo = ["demo", "--n", "300", "--t-end", "300", "--quiet"]
+    assert cli.main(demo + ["--workspace", str(tmp_path / "ws")]) == 0
+    first = capsys.readouterr().out
+    assert "picture of the largest remnant: " in first
+    archive.save(tmp_path / "ws", tmp_path / "records")
+    archive.restore(tmp_path / "records", tmp_path / "new-ws")
+    assert cli.main(demo + ["--workspace", str(tmp_path / "new-ws")]) == 0
+    out = capsys.readouterr().out
+    (rid,) = [p.name for p in (tmp_path / "new-ws").iterdir() if (p / "run.json").is_file()]
+    assert f"run {rid} has no snapshots here (restored from its record)" in out
+    assert "picture of the largest remnant: " not in out
+    assert not (tmp_path / "new-ws" / rid / "largest_remnant.png").exists()
