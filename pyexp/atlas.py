@@ -53,6 +53,8 @@ from pathlib import Path
 
 from . import config as cfg
 from .remnants import classify
+# one cost rule for both deadlines (pyexp sweep, pyexp atlas run): the factor, and N^(4/3)
+from .sweep import COST_EXPONENT, DEADLINE_COST_FACTOR, scaled_costs
 
 __all__ = ["STUDY_V_IMPS", "STUDY_THETAS", "LADDER", "MASS_MARGIN", "AXIS_MARGIN", "PointStatus",
            "near_thresholds", "judge", "point_configs", "status", "run", "status_rows", "write_rows",
@@ -419,12 +421,6 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
         round_no += 1
 
 
-#: the factor on a run's estimated cost (the median of the finished runs at its N) against a
-#: deadline: the walls of runs at one N spread by ~2-3x (2-7 min at 2000 particles), so the
-#: median alone would let about half the runs started near the deadline overrun it
-DEADLINE_COST_FACTOR = 1.5
-
-
 def deadline_costs(configs, points, ladder=LADDER, workspace=None) -> dict:
     """{run id: estimated wall seconds still to go} of ``configs`` for a deadline:
     DEADLINE_COST_FACTOR x the cost at its N (``run_costs``), times the fraction of its
@@ -442,11 +438,6 @@ def deadline_costs(configs, points, ladder=LADDER, workspace=None) -> dict:
         done = min(max(float(t) / float(t_end), 0.0), 1.0) if t and t_end else 0.0
         out[rid] = DEADLINE_COST_FACTOR * cost * (1.0 - done)
     return out
-
-
-#: how a run's cost grows with N where no run at that N has finished yet: N particles times
-#: N^(1/3) steps (the step is set by h ~ N^(-1/3)), so cost ~ N^(4/3)
-COST_EXPONENT = 4.0 / 3.0
 
 
 def remaining_estimate(points, ladder=LADDER) -> dict:
@@ -475,15 +466,7 @@ def run_costs(points, ladder=LADDER) -> dict:
         for n, o in p.outcomes.items():
             if o.get("wall_seconds"):
                 walls.setdefault(n, []).append(float(o["wall_seconds"]))
-    median = {n: statistics.median(w) for n, w in walls.items()}
-    out = {}
-    for n in set(ladder) | set(median):
-        if n in median:
-            out[n] = median[n]
-        elif median:
-            near = min(median, key=lambda m: abs(math.log(n / m)))
-            out[n] = median[near] * (n / near) ** COST_EXPONENT
-    return out
+    return scaled_costs({n: statistics.median(w) for n, w in walls.items()}, ladder)
 
 
 def _wanted(point: PointStatus, ladder) -> tuple:

@@ -590,14 +590,22 @@ def cmd_sweep(args) -> int:
             friction_angle=_list_of(args.frictions, float, "friction-angle") if args.frictions else None,
             seeds=_list_of(args.seeds, int, "seeds") if args.seeds else None)
         workspace = _workspace(args)
+        _check_output("--records", args.records, folder=True)
+        deadline = _deadline(args.deadline_hours)
         report = sweep.sweep(configs, workspace, engine=args.engine, workers=args.workers,
                              threads_per_run=args.threads_per_run, scheduler=args.scheduler,
                              progress=not args.quiet, recompute_stale=args.recompute_stale,
-                             allow_code_change=args.allow_code_change)
+                             allow_code_change=args.allow_code_change, records_dir=args.records,
+                             deadline=deadline, costs=(sweep.deadline_costs(configs, workspace)
+                                                       if deadline else None))
     except cfg.ConfigError as exc:
         return _fail_input(str(exc))
     print(f"sweep: {report.total} runs, {report.skipped} already done, {report.computed} computed, "
           f"{len(report.failed)} failed; catalogue {(workspace / 'catalog.sqlite').resolve()}")
+    if report.deferred:
+        print(f"  {len(report.deferred)} runs not started: they would not have ended within "
+              f"--deadline-hours {args.deadline_hours:g} at their estimated cost (the same "
+              "command, given time for them, starts them)")
     for rid, where in report.superseded or []:
         print(f"  {rid}: made by other code (or an older set-up); moved to {where}")
     if report.stale_kept:
@@ -842,12 +850,23 @@ def _atlas_grid(args):
         _check_output(flag, out)
     _check_output("--figures", args.figures, folder=True)
     _check_output("--records", args.records, folder=True)
-    if args.deadline_hours is not None and not (math.isfinite(args.deadline_hours)
-                                                and args.deadline_hours > 0):
-        raise cfg.ConfigError(f"--deadline-hours {args.deadline_hours} must be > 0")
+    _deadline(args.deadline_hours)                       # checked here, before any compute
     if args.budget_hours is not None and not args.budget_hours > 0:
         raise cfg.ConfigError(f"--budget-hours {args.budget_hours} must be > 0")
     return v_imps, thetas, ladder
+
+
+def _deadline(hours: float | None) -> float | None:
+    """The time.time() of --deadline-hours from now (None without it), or a ConfigError."""
+    import time
+
+    if hours is None:
+        return None
+    if not (math.isfinite(hours) and hours > 0):
+        from . import config as cfg
+
+        raise cfg.ConfigError(f"--deadline-hours {hours} must be > 0")
+    return time.time() + hours * 3600
 
 
 def _print_atlas(points, ladder) -> None:
@@ -867,8 +886,6 @@ def _print_atlas(points, ladder) -> None:
 
 
 def cmd_atlas(args) -> int:
-    import time
-
     from . import atlas, plots, rundir
     from . import config as cfg
     from .catalogue import Catalogue
@@ -884,8 +901,7 @@ def cmd_atlas(args) -> int:
                                args.budget_hours * 3600 if args.budget_hours else None,
                                args.workers, args.threads_per_run, not args.quiet,
                                args.allow_code_change, records_dir=args.records,
-                               deadline=(time.time() + args.deadline_hours * 3600
-                                         if args.deadline_hours else None), deferred=deferred)
+                               deadline=_deadline(args.deadline_hours), deferred=deferred)
             if deferred:
                 print(f"{len(deferred)} runs not started: they would not have ended within "
                       f"--deadline-hours {args.deadline_hours:g} at their estimated cost (a "
@@ -1392,6 +1408,13 @@ def _add_sweep(sub) -> None:
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (engine dask)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--deadline-hours", dest="deadline_hours", type=float,
+                   help="start no run that would not end within this many hours from now, at "
+                        "1.5 times its cost estimated from the workspace's done runs (e.g. the "
+                        "time left of a batch job; while none is done, runs start until the "
+                        "deadline itself)")
+    p.add_argument("--records", help="save each finished run's record into this folder as it "
+                                     "finishes (`pyexp catalog archive`)")
     p.add_argument("--recompute-stale", dest="recompute_stale", action="store_true",
                    help="compute again the runs made by another code revision (their old "
                         "directories are moved to WORKSPACE/superseded/, not deleted)")

@@ -30,8 +30,10 @@ On a SLURM cluster (dask-jobqueue; see README.md):
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import threading
@@ -46,7 +48,8 @@ from . import config as cfg
 from .catalogue import Catalogue, row_of_record
 from .rundir import check_workspace, done_record, workspace_path
 
-__all__ = ["grid", "sweep", "SweepReport", "ORPHAN_GRACE_S", "BUSY_WAIT_S"]
+__all__ = ["grid", "sweep", "SweepReport", "ORPHAN_GRACE_S", "BUSY_WAIT_S", "deadline_costs",
+           "scaled_costs", "DEADLINE_COST_FACTOR", "COST_EXPONENT"]
 
 #: seconds a local worker whose client has died has, after its SIGTERM, to checkpoint and exit
 #: before it is killed (SIGKILL: its run then resumes from its previous checkpoint). The run
@@ -57,6 +60,13 @@ ORPHAN_GRACE_S = 50.0
 #: a sweep started right after a kill finds every such worker gone.
 BUSY_WAIT_S = 60.0
 _BUSY_POLL_S = 0.5
+#: the factor on a run's estimated cost (the median of the finished runs at its N) against a
+#: deadline: the walls of runs at one N spread by ~2-3x (4-10 min at 2000 particles on one
+#: thread), so the median alone would let about half the runs started near the deadline overrun it
+DEADLINE_COST_FACTOR = 1.5
+#: how a run's cost grows with N where no run at that N has finished yet: N particles times
+#: N^(1/3) steps (the step is set by h ~ N^(-1/3)), so cost ~ N^(4/3)
+COST_EXPONENT = 4.0 / 3.0
 
 
 def grid(base: cfg.RunConfig, v_imp=None, theta_imp=None, n_total=None, friction_angle=None,
@@ -183,6 +193,55 @@ def _check_memory(configs, workers) -> None:
         raise cfg.ConfigError(f"workers = {workers}: {at_once} runs of up to {largest} particles at "
                               f"once need about {need / 2**30:.1f} GiB, more than the "
                               f"{have / 2**30:.1f} GiB this machine has available; use fewer workers")
+
+
+def scaled_costs(median_by_n: dict, ns) -> dict:
+    """{N: cost} for every N of ``ns`` and of ``median_by_n``: the median cost measured at N,
+    else that at the nearest measured N (in log N) scaled by (N / N_measured)^COST_EXPONENT;
+    empty when nothing was measured."""
+    out = {}
+    for n in set(ns) | set(median_by_n):
+        if n in median_by_n:
+            out[n] = median_by_n[n]
+        elif median_by_n:
+            near = min(median_by_n, key=lambda m: abs(math.log(n / m)))
+            out[n] = median_by_n[near] * (n / near) ** COST_EXPONENT
+    return out
+
+
+def deadline_costs(configs, workspace=None, factor: float = DEADLINE_COST_FACTOR) -> dict:
+    """{run id: estimated wall seconds still to go} of ``configs``, for ``sweep(deadline=...)``:
+    ``factor`` x the median wall seconds per simulated second of the workspace's done runs at
+    the same particle number (``scaled_costs`` where none is done at it), times the simulated
+    time the run has still to go (t_end less the t its run directory has reached: a resumed
+    run). Empty when the workspace has no done run: runs then start until the deadline itself.
+    The walls are those of the threads the done runs had."""
+    ws = workspace_path(workspace)
+    path = ws / "catalog.sqlite"
+    if not path.exists():
+        return {}
+    cat = Catalogue(path, readonly=True)
+    try:
+        rows = cat.runs()
+    finally:
+        cat.close()
+    rates = {}
+    for r in rows:
+        if r.get("status") == "done" and r.get("wall_seconds") and r.get("t"):
+            rates.setdefault(int(r["n_requested"]), []).append(float(r["wall_seconds"]) / float(r["t"]))
+    per_n = scaled_costs({n: statistics.median(v) for n, v in rates.items()},
+                         {c.impact.n_total for c in configs})
+    out = {}
+    for conf in configs:
+        rid, rate = cfg.run_id(conf), per_n.get(conf.impact.n_total)
+        if rate is None:
+            continue
+        try:
+            reached = float(json.loads((ws / rid / "run.json").read_text()).get("t") or 0.0)
+        except (OSError, ValueError, AttributeError):
+            reached = 0.0
+        out[rid] = factor * rate * max(conf.output.t_end - reached, 0.0)
+    return out
 
 
 def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,

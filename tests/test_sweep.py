@@ -149,3 +149,41 @@ def test_a_sweep_starts_no_run_that_would_not_end_by_its_deadline(env):
     assert report.deferred == [cfg.run_id(configs[0])] and report.computed == 1
     runs, _ = _rows(env)
     assert [r["run_id"] for r in runs] == [cfg.run_id(configs[1])]
+
+
+def test_deadline_costs_are_the_done_runs_rate_scaled_and_less_what_a_run_has_done(env):
+    configs = sweep.grid(BASE, v_imp=[100.0, 200.0, 250.0])
+    assert sweep.deadline_costs(configs, env) == {}                 # nothing done: no estimate
+    assert sweep.sweep(configs[:1], env, workers=1, progress=False).computed == 1
+    (done,), _ = _rows(env)
+    rate = done["wall_seconds"] / done["t"]                         # wall s per simulated s
+    resumed = env / cfg.run_id(configs[2])
+    resumed.mkdir()
+    (resumed / "run.json").write_text(json.dumps({"status": "interrupted", "t": 75.0}))
+    bigger = cfg.apply_overrides(configs[1], {"impact.n_total": 600, "output.t_end": 600.0})
+    costs = sweep.deadline_costs(configs[1:] + [bigger], env)
+    assert costs[cfg.run_id(configs[1])] == pytest.approx(1.5 * rate * 300.0)
+    assert costs[cfg.run_id(configs[2])] == pytest.approx(1.5 * rate * 225.0)
+    assert costs[cfg.run_id(bigger)] == pytest.approx(1.5 * rate * 2 ** (4 / 3) * 600.0)
+    assert sweep.deadline_costs(configs[1:2], env, factor=1.0)[cfg.run_id(configs[1])] == \
+        pytest.approx(rate * 300.0)
+
+
+def test_the_sweep_command_defers_by_its_deadline_and_names_a_bad_one(env, capsys, tmp_path):
+    flags = ["sweep", "--n", "300", "--t-end", "300", "--snapshots", "2", "--set",
+             "impact.seed=1", "--set", "output.chunk_steps=20", "--workspace", str(env),
+             "--quiet"]
+    for bad in ("0", "-1", "nan", "inf"):
+        assert cli.main(flags + ["--v-imp", "100", "--deadline-hours", bad]) == 2
+        assert f"--deadline-hours {float(bad)} must be > 0" in capsys.readouterr().err
+    assert not env.exists() or not [p for p in env.iterdir() if p.is_dir()]   # nothing begun
+    assert cli.main(flags + ["--v-imp", "100", "--records", str(tmp_path / "records")]) == 0
+    capsys.readouterr()
+    (row,), _ = _rows(env)
+    assert [p.name for p in (tmp_path / "records").iterdir()] == [row["run_id"] + ".json.gz"]
+    # a second of deadline: the done run's rate says the other two would not end by it
+    assert cli.main(flags + ["--v-imp", "100,150,200", "--deadline-hours", str(1 / 3600)]) == 0
+    out = capsys.readouterr().out
+    assert "3 runs, 1 already done, 0 computed, 0 failed" in out
+    assert "2 runs not started: they would not have ended within --deadline-hours" in out
+    assert len(_rows(env)[0]) == 1
