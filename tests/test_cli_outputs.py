@@ -2,9 +2,12 @@
 (exit 2, naming the flag and the path), and an output that fails when it is written is a
 message and exit 1, not a traceback."""
 
+import os
+from pathlib import Path
+
 import pytest
 
-from pyexp import atlas, cli, observed, qstar
+from pyexp import atlas, cli, config as cfg, observed, qstar
 
 
 def _no_compute(*args, **kwargs):
@@ -101,6 +104,21 @@ def test_a_writable_output_passes_the_check(tmp_path):
     cli._check_output("--out", None)
 
 
+def test_an_output_in_a_folder_this_process_may_not_write_is_named(tmp_path, monkeypatch, capsys):
+    # as root every folder is writable, so the refusal is what os.access says of the folder
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: Path(p) != locked and real(p, mode))
+    with pytest.raises(cfg.ConfigError, match=f"the folder {locked} is not writable"):
+        cli._check_output("--out", locked / "new" / "x.csv")
+    cli._check_output("--out", tmp_path / "x.csv")                       # its parent may be
+    assert cli.main(["velocities", "--synthetic", "e=0.1,i=0.1", "--n-orbits", "20", "--quiet",
+                     "--out", str(locked / "v")]) == 2
+    assert f"the folder {locked} is not writable" in capsys.readouterr().err
+    assert not (locked / "v").exists()
+
+
 def test_qstar_whose_table_fails_during_the_search_is_a_message_and_exit_1(tmp_path, monkeypatch,
                                                                            capsys):
     def search(*args, on_run=None, **kwargs):
@@ -116,3 +134,16 @@ def test_qstar_whose_table_fails_during_the_search_is_a_message_and_exit_1(tmp_p
                      "--out", str(out), "--workspace", str(tmp_path / "ws"), "--quiet"]) == 1
     err = capsys.readouterr().err
     assert f"pyexp qstar: {out}: No space left on device" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("command", [["sweep"], ["atlas", "run"]])
+def test_the_deadline_help_gives_the_factor_the_code_uses(command, capsys):
+    # the command line imports no module of the package before a command runs
+    # (tests/test_layers.py), so its help states the factor in words: it must be the code's
+    from pyexp import sweep
+
+    with pytest.raises(SystemExit):
+        cli.main(command + ["--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert f"at {sweep.DEADLINE_COST_FACTOR:g} times its cost" in help_text
+    assert atlas.DEADLINE_COST_FACTOR == sweep.DEADLINE_COST_FACTOR
