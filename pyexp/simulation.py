@@ -334,7 +334,9 @@ def _run_in(rd, config, cat, threads, progress, max_wall_seconds, allow_code_cha
     if problem := schedule_problem(rd.path, config):        # recorded meanwhile
         raise ScheduleChanged(problem)
     restart = _set_aside_damage(rd)
-    if (done := _finished(rd.path)) is not None:
+    # done meanwhile (by a process that held the lock): unless damage was just set aside, for
+    # a done run.json whose outcomes.json was damaged is no longer done, it has no outcomes
+    if restart is None and (done := _finished(rd.path)) is not None:
         return done
     if threads is not None:
         sph.set_threads(threads)

@@ -681,6 +681,23 @@ def test_a_damaged_file_is_set_aside_and_the_run_computed_again(cache_env, tmp_p
     assert damaged in record["restarts"][0]["reason"]
 
 
+def test_a_done_run_whose_outcomes_are_damaged_is_computed_again(cache_env, tmp_path, finished,
+                                                                  capsys):
+    # before: outcomes.json was set aside, then the run was called done with no outcomes, and
+    # every later call said "already done" to a run without outcomes
+    _, reference = finished
+    first = simulation.run(tiny(), tmp_path, progress=False)
+    assert first.status == "done"
+    _truncate(first.run_dir / "outcomes.json")
+    again = simulation.run(tiny(), tmp_path, progress=False)
+    assert again.status == "done" and again.recomputed
+    assert "computed again from the initial" in capsys.readouterr().err
+    assert again.outcomes == reference.outcomes
+    _same_final_state(first.run_dir, reference)
+    rows = Catalogue(tmp_path / "catalog.sqlite", readonly=True).outcomes(first.run_id)
+    assert len(rows) == len(reference.outcomes)
+
+
 def test_a_file_size_limit_ends_the_run_cleanly_and_it_resumes(cache_env, tmp_path, finished):
     # before: HDF5 hit the limit mid-write and the process died of a segmentation fault (139)
     import resource
