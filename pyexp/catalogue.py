@@ -277,9 +277,16 @@ class Catalogue:
         """The row of run id ``run``, or of the one run whose id starts with it, else None."""
         row = self.run(run)
         if row is None:
-            matches = self.query("SELECT run_id FROM runs WHERE run_id LIKE ?", [run + "%"])
-            row = self.run(matches[0]["run_id"]) if len(matches) == 1 else None
+            matches = self.prefixed(run)
+            row = self.run(matches[0]) if len(matches) == 1 else None
         return row
+
+    def prefixed(self, prefix: str) -> list:
+        """The run ids that start with ``prefix``, taken literally (LIKE would read % and _ as
+        wildcards)."""
+        rows = self.query("SELECT run_id FROM runs WHERE substr(run_id, 1, length(?)) = ?",
+                          [prefix, prefix])
+        return [r["run_id"] for r in rows]
 
     def export(self, path, rows=None) -> int:
         """Writes rows (default: ``final_table``) as CSV or JSON by the file's suffix."""

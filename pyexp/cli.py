@@ -545,7 +545,10 @@ def _catalog_action(args, cat) -> int:
             return _fail_input("catalog show needs a run id")
         row = cat.find_run(args.arg)
         if row is None:
-            return _fail_input(f"no run {args.arg!r} in the catalogue")
+            several = len(cat.prefixed(args.arg))
+            return _fail_input(f"run id prefix {args.arg!r} is ambiguous in the catalogue "
+                               f"({several} runs)" if several else
+                               f"no run {args.arg!r} in the catalogue")
         row = {k: v for k, v in row.items() if k != "config_json"}
         print(json.dumps({"run": row, "outcomes": cat.outcomes(row["run_id"])}, indent=1))
     elif args.action == "query":

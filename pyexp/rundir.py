@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 from .config import ConfigError
@@ -241,8 +242,11 @@ def done_record(run_dir: Path):
 
 
 def find_run_dir(run, workspace=None) -> Path:
-    """The directory of run id ``run`` (or a unique prefix of one) in the workspace."""
+    """The directory of run id ``run`` (or a unique prefix of one) in the workspace. Anything
+    but hex digits is a ValueError, so that no path or glob pattern reaches outside it."""
     ws = workspace_path(workspace)
+    if not re.fullmatch(r"[0-9a-f]{1,16}", str(run)):
+        raise ValueError(f"run {run!r} is not a run id (16 hex digits, or the first few of them)")
     exact = ws / run
     if (exact / "run.json").exists():
         return exact

@@ -201,3 +201,29 @@ def test_a_bad_query_is_called_a_bad_query_not_a_damaged_catalogue(ws, sql, caps
     assert cli.main(["catalog", "query", sql, "--workspace", str(ws)]) == 2
     err = capsys.readouterr().err
     assert "bad query" in err and "damaged" not in err and "rebuild" not in err
+
+
+def test_a_run_argument_is_a_run_id_not_a_path_or_a_pattern(ws, tmp_path, capsys):
+    # before: `analyse ../other/66f --workspace ws` analysed (and rewrote) a run of another
+    # workspace, and `--run '2?f*'` ended in a glob error
+    other = tmp_path / "other" / "66f5f984ed4a70f9"
+    other.mkdir(parents=True)
+    (other / "run.json").write_text('{"run_id": "66f5f984ed4a70f9", "status": "done"}')
+    before = (other / "run.json").read_bytes()
+    for argv in (["analyse", "../other/66f"], ["plot", "snapshot", "--run", "../other/66f5f984ed4a70f9"],
+                 ["plot", "snapshot", "--run", "2?f*"], ["analyse", "*"]):
+        assert cli.main(argv + ["--workspace", str(ws)]) == 2, argv
+        err = capsys.readouterr().err
+        assert "is not a run id (16 hex digits, or the first few of them)" in err, argv
+        assert "Traceback" not in err
+    assert (other / "run.json").read_bytes() == before
+
+
+def test_catalog_show_names_an_ambiguous_prefix_and_takes_wildcards_literally(ws, capsys):
+    assert cli.main(["catalog", "show", "run0", "--workspace", str(ws)]) == 2
+    assert "run id prefix 'run0' is ambiguous in the catalogue (10 runs)" in capsys.readouterr().err
+    for literal in ("run_3", "run%"):                   # LIKE would have matched run03, run0*
+        assert cli.main(["catalog", "show", literal, "--workspace", str(ws)]) == 2
+        assert f"no run {literal!r} in the catalogue" in capsys.readouterr().err
+    assert cli.main(["catalog", "show", "run03", "--workspace", str(ws)]) == 0
+    assert '"run_id": "run03"' in capsys.readouterr().out
