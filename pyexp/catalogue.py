@@ -164,6 +164,7 @@ class Catalogue:
             self.db = sqlite_utils.Database(_connect_readonly(self.path))
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        _refuse_folder(self.path)
         self.db = sqlite_utils.Database(_connect_writer(self.path))
 
     def _writable(self):
@@ -455,6 +456,7 @@ def _connect_readonly(path: Path) -> sqlite3.Connection:
     """A connection that cannot write ``path``: ``mode=ro`` and ``query_only``. A catalogue in
     WAL mode whose folder cannot be written (a read-only copy) needs SQLite's ``immutable``
     flag to be opened at all; it is used only then."""
+    _refuse_folder(path)
     if not path.is_file():
         raise FileNotFoundError(f"no catalogue at {path} (run something first, or pyexp catalog rebuild)")
     uri = path.resolve().as_uri()
@@ -463,10 +465,15 @@ def _connect_readonly(path: Path) -> sqlite3.Connection:
         try:
             conn = sqlite3.connect(f"{uri}?{flags}", uri=True)
             conn.execute("PRAGMA query_only = ON")
-            conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
-            return conn
+            tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         except sqlite3.DatabaseError as exc:
             last = exc
+            continue
+        if missing := [t for t in ("runs", "outcomes") if t not in tables]:
+            # an empty file (a copy cut short, a `touch`) is a valid database without tables
+            conn.close()
+            raise CatalogueDamaged(_damaged_message(path, f"it has no table {' or '.join(missing)}"))
+        return conn
     if _is_damage(last):
         raise CatalogueDamaged(_damaged_message(path, last)) from last
     raise ValueError(f"the catalogue {path} cannot be read ({last}); it is an index of the run "
@@ -484,6 +491,15 @@ def _is_damage(exc: BaseException) -> bool:
     # no code: only the plain DatabaseError says "damaged"; ProgrammingError, InterfaceError
     # and the others are a bad statement or a bad use, not a bad file
     return type(exc) is sqlite3.DatabaseError
+
+
+def _refuse_folder(path: Path) -> None:
+    """CatalogueDamaged where the catalogue's path is a folder (SQLite says only "unable to open
+    database file"): ``rebuild_at`` then moves it aside like a damaged file."""
+    if path.is_dir():
+        raise CatalogueDamaged(f"the catalogue {path} is a folder, not a SQLite file; move it "
+                               f"aside (or run `pyexp catalog rebuild --workspace {path.parent}`, "
+                               "which does, and makes the catalogue again from the run directories)")
 
 
 def _damaged_message(path: Path, detail) -> str:

@@ -425,6 +425,9 @@ def _rebuild(args) -> int:
     from .catalogue import Catalogue
 
     ws = _workspace(args)
+    if not ws.is_dir():              # a typo would otherwise make an empty workspace, exit 0
+        return _fail_input(f"no workspace {ws}: the folder of the run directories to index "
+                           "(--workspace, default $PYEXP_WORKSPACE or ./runs)")
     done = Catalogue.rebuild_at(ws / "catalog.sqlite", ws)
     if done.set_aside:
         print(f"the catalogue was damaged: moved aside to {done.set_aside}")

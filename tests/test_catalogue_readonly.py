@@ -227,3 +227,43 @@ def test_catalog_show_names_an_ambiguous_prefix_and_takes_wildcards_literally(ws
         assert f"no run {literal!r} in the catalogue" in capsys.readouterr().err
     assert cli.main(["catalog", "show", "run03", "--workspace", str(ws)]) == 0
     assert '"run_id": "run03"' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("reader", [["catalog", "list"], ["catalog", "show", "run03"],
+                                    ["catalog", "export", "x.csv"], ["plot", "map"]])
+def test_an_empty_catalogue_file_or_a_folder_in_its_place_is_named(tmp_path, reader, capsys):
+    # before: an empty file ended in "sqlite3.OperationalError: no such table: runs" (a
+    # traceback), and a folder read as "no catalogue"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "catalog.sqlite").write_bytes(b"")
+    folder = tmp_path / "folder"
+    (folder / "catalog.sqlite").mkdir(parents=True)
+    for ws, says in ((empty, "it has no table runs or outcomes"), (folder, "is a folder, not a SQLite file")):
+        argv = [a if a != "x.csv" else str(tmp_path / "x.csv") for a in reader]
+        assert cli.main(argv + ["--workspace", str(ws)]) == 2
+        err = capsys.readouterr().err
+        assert says in err and "catalog rebuild" in err and "Traceback" not in err
+    assert (empty / "catalog.sqlite").read_bytes() == b""
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_a_writer_and_rebuild_on_a_folder_in_the_catalogues_place(tmp_path, capsys):
+    from pyexp import catalogue
+
+    ws = tmp_path / "ws"
+    (ws / "catalog.sqlite").mkdir(parents=True)
+    with pytest.raises(catalogue.CatalogueDamaged, match="is a folder, not a SQLite file"):
+        Catalogue(ws / "catalog.sqlite")
+    assert cli.main(["catalog", "rebuild", "--workspace", str(ws)]) == 0
+    out = capsys.readouterr().out
+    assert "moved aside to" in out and (ws / "catalog.sqlite").is_file()
+    assert [p for p in ws.iterdir() if p.name.startswith("catalog.sqlite.damaged-")][0].is_dir()
+
+
+def test_rebuild_of_a_workspace_that_is_not_there_or_is_a_file_is_refused(tmp_path, capsys):
+    (tmp_path / "a-file").write_text("x")
+    for ws in (tmp_path / "typo", tmp_path / "a-file"):
+        assert cli.main(["catalog", "rebuild", "--workspace", str(ws)]) == 2
+        assert f"no workspace {ws}" in capsys.readouterr().err
+    assert not (tmp_path / "typo").exists()
