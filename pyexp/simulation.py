@@ -278,6 +278,9 @@ def validate(config: RunConfig) -> None:
                            + derived["radius_impactor_m"]), derived["m_total_kg"])
     except ValueError as exc:
         raise ConfigError(f"impact: {exc}") from exc
+    except ArithmeticError as exc:            # e.g. v_imp = 1e200: the orbit overflows
+        raise ConfigError(f"impact.v_imp = {imp.v_imp:g} m/s: the approach orbit cannot be "
+                          f"computed ({exc})") from exc
 
 
 def pair_derived(config: RunConfig) -> dict:
@@ -651,6 +654,13 @@ class _Run:
             name, i, value = bad
             raise RunFailed(f"non-finite {name} of particle {i} ({value}) after step "
                             f"{state.steps} at t = {state.t} s")
+        if (emptied := np.flatnonzero(state.rho <= 0.0)).size:
+            # a density the continuity equation drove through zero: a step far too long
+            # (numerics.c_cfl) or a blow-up; the EOS has no pressure for it
+            i = int(emptied[0])
+            raise RunFailed(f"density {state.rho[i]:g} kg/m^3 <= 0 of particle {i} after step "
+                            f"{state.steps} at t = {state.t} s (numerics.c_cfl = "
+                            f"{self.config.numerics.c_cfl:g})")
         self.rd.append_conserved(_conserved_row(state, stats))
         contact = self.schedule.contact
         if contact is not None and self.record.get("max_damage_at_contact") is None \

@@ -221,6 +221,7 @@ def test_non_finite_state_fails_the_run_naming_step_quantity_and_particle(cache_
     (["--material", "cheese"], "impact.material = 'cheese' is not a known material"),
     (["--set", "impact.vimp=3"], "unknown key in [impact]: vimp"),
     (["--v-imp", "20"], "bound orbit whose apocentre"),
+    (["--v-imp", "1e200"], "impact.v_imp = 1e+200 m/s: the approach orbit cannot be computed"),
 ])
 def test_bad_run_input_exits_2_naming_the_field_with_the_catalogue_untouched(tmp_path, capsys, argv, message):
     ws = tmp_path / "ws"
@@ -239,6 +240,27 @@ def test_malformed_toml_and_unwritable_workspace_exit_2(tmp_path, capsys):
     blocked.write_text("not a folder")
     assert cli.main(["run", "--workspace", str(blocked / "ws"), "--quiet", "--n", "300"]) == 2
     assert "is not writable" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [["run"], ["sweep"], ["atlas", "status"]])
+def test_a_configuration_that_is_not_utf8_is_named(tmp_path, capsys, command):
+    bad = tmp_path / "utf16.toml"
+    bad.write_bytes("[impact]\nv_imp = 100.0\n".encode("utf-16"))        # starts \xff\xfe
+    assert cli.main(command + [str(bad), "--workspace", str(tmp_path / "ws"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"configuration {bad} is not UTF-8 text, as TOML must be (byte 0" in err
+    assert "Traceback" not in err and not (tmp_path / "ws").exists()
+
+
+def test_a_step_that_drives_a_density_through_zero_fails_the_run_saying_so(cache_env, tmp_path,
+                                                                           capsys):
+    # before: the run went on to its snapshot, whose pressures ended it in a traceback
+    conf = cfg.apply_overrides(tiny(), {"numerics.c_cfl": 1e9})
+    result = simulation.run(conf, tmp_path, progress=False)
+    assert result.status == "failed"
+    assert "kg/m^3 <= 0 of particle" in result.error and "numerics.c_cfl = 1e+09" in result.error
+    record = json.loads((result.run_dir / "run.json").read_text())
+    assert record["status"] == "failed" and record["error"] == result.error
 
 
 def test_non_numeric_flag_exits_2(capsys):
