@@ -25,9 +25,11 @@ catalogue, observed, plots, verification, bench); what it prints is the library'
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -271,6 +273,22 @@ def _check_output(flag: str, path, folder: bool = False) -> None:
         raise ConfigError(f"{flag} {path}: {probe} is a file, so nothing can be written below it")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ConfigError(f"{flag} {path}: the folder {probe} is not writable")
+
+
+def _records_folder(path) -> None:
+    """--records: made now, so that a folder that cannot be made is refused before any compute
+    (a record that cannot be written after a run of hours is only a warning)."""
+    from .config import ConfigError
+
+    if path is None:
+        return
+    if not str(path).strip():
+        raise ConfigError("--records '' needs a folder")
+    _check_output("--records", path, folder=True)
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--records {path}: the folder cannot be made ({exc.strerror})") from exc
 
 
 def _fail_io(command: str, exc: OSError) -> int:
@@ -596,7 +614,7 @@ def cmd_sweep(args) -> int:
             friction_angle=_list_of(args.frictions, float, "friction-angle") if args.frictions else None,
             seeds=_list_of(args.seeds, int, "seeds") if args.seeds else None)
         workspace = _workspace(args)
-        _check_output("--records", args.records, folder=True)
+        _records_folder(args.records)
         deadline = _deadline(args.deadline_hours)
         report = sweep.sweep(configs, workspace, engine=args.engine, workers=args.workers,
                              threads_per_run=args.threads_per_run, scheduler=args.scheduler,
@@ -855,7 +873,7 @@ def _atlas_grid(args):
             raise cfg.ConfigError(f"{flag} {out!r} must end in {suffix}")
         _check_output(flag, out)
     _check_output("--figures", args.figures, folder=True)
-    _check_output("--records", args.records, folder=True)
+    _records_folder(args.records)
     _deadline(args.deadline_hours)                       # checked here, before any compute
     if args.budget_hours is not None and not args.budget_hours > 0:
         raise cfg.ConfigError(f"--budget-hours {args.budget_hours} must be > 0")
@@ -1538,7 +1556,16 @@ def main(argv=None) -> int:
     from .memory import return_freed_memory_to_os  # noqa: PLC0415
 
     return_freed_memory_to_os()
-    return args.func(args)
+    try:
+        return args.func(args)
+    except BrokenPipeError:
+        # the reader of the output left (`pyexp catalog query ... | head`): what was computed
+        # is saved already; no traceback, and the shell's status for a closed pipe
+        # (128 + SIGPIPE), as the command-line tools give. stdout goes to /dev/null so that
+        # Python's flush at exit does not fail again.
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
 
 
 if __name__ == "__main__":

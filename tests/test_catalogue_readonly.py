@@ -267,3 +267,18 @@ def test_rebuild_of_a_workspace_that_is_not_there_or_is_a_file_is_refused(tmp_pa
         assert cli.main(["catalog", "rebuild", "--workspace", str(ws)]) == 2
         assert f"no workspace {ws}" in capsys.readouterr().err
     assert not (tmp_path / "typo").exists()
+
+
+def test_output_into_a_pipe_closed_early_is_no_traceback(ws):
+    # `pyexp catalog query ... | head -1`: before, a BrokenPipeError traceback
+    import subprocess
+    import sys
+
+    sql = "WITH RECURSIVE c(x) AS (SELECT 1 UNION ALL SELECT x + 1 FROM c WHERE x < 200000) SELECT x FROM c"
+    proc = subprocess.Popen([sys.executable, "-m", "pyexp.cli", "catalog", "query", sql,
+                             "--workspace", str(ws)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline().split() == [b"x"]
+    proc.stdout.close()                                # the reader leaves, as head does
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141, err           # 128 + SIGPIPE, as the shell's tools
+    assert "Traceback" not in err and "BrokenPipe" not in err

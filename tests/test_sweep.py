@@ -176,6 +176,10 @@ def test_the_sweep_command_defers_by_its_deadline_and_names_a_bad_one(env, capsy
     for bad in ("0", "-1", "nan", "inf"):
         assert cli.main(flags + ["--v-imp", "100", "--deadline-hours", bad]) == 2
         assert f"--deadline-hours {float(bad)} must be > 0" in capsys.readouterr().err
+    for bad, says in (("", "--records '' needs a folder"),
+                      ("/proc/records", "--records /proc/records: the folder cannot be made")):
+        assert cli.main(flags + ["--v-imp", "100", "--records", bad]) == 2
+        assert says in capsys.readouterr().err
     assert not env.exists() or not [p for p in env.iterdir() if p.is_dir()]   # nothing begun
     assert cli.main(flags + ["--v-imp", "100", "--records", str(tmp_path / "records")]) == 0
     capsys.readouterr()
