@@ -265,6 +265,9 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
 
     if engine not in ("local", "dask"):
         raise cfg.ConfigError(f"engine = {engine!r} must be 'local' or 'dask'")
+    if scheduler and engine != "dask":
+        raise cfg.ConfigError(f"scheduler = {scheduler!r} is an address for engine 'dask'; "
+                              f"engine = {engine!r} runs its own workers")
     if int(workers) != workers or workers < 1:
         raise cfg.ConfigError(f"workers = {workers!r} must be an integer >= 1")
     if int(threads_per_run) != threads_per_run or threads_per_run < 1:
@@ -530,7 +533,11 @@ def _dask(tables, workspace, workers, threads, scheduler, retries, allow_code_ch
     # Workers of an existing scheduler (``scheduler``) belong to it and are left alone.
     cluster = None
     if scheduler:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler)
+        except OSError as exc:             # no scheduler there: a timeout after ~30 s
+            raise cfg.ConfigError(f"scheduler = {scheduler!r}: no Dask scheduler answers "
+                                  f"there ({exc})") from exc
     else:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None,

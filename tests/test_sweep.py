@@ -191,3 +191,15 @@ def test_the_sweep_command_defers_by_its_deadline_and_names_a_bad_one(env, capsy
     assert "3 runs, 1 already done, 0 computed, 0 failed" in out
     assert "2 runs not started: they would not have ended within --deadline-hours" in out
     assert len(_rows(env)[0]) == 1
+
+
+def test_a_scheduler_that_does_not_answer_or_is_given_to_the_local_engine_is_named(env):
+    import dask
+
+    configs = sweep.grid(BASE, v_imp=[100.0])
+    with pytest.raises(cfg.ConfigError, match="is an address for engine 'dask'"):
+        sweep.sweep(configs, env, engine="local", scheduler="tcp://127.0.0.1:1", progress=False)
+    with dask.config.set({"distributed.comm.timeouts.connect": "2s"}):
+        with pytest.raises(cfg.ConfigError, match="'tcp://127.0.0.1:1': no Dask scheduler answers there"):
+            sweep.sweep(configs, env, engine="dask", scheduler="tcp://127.0.0.1:1", progress=False)
+    assert not [p for p in env.iterdir() if p.is_dir()]                 # nothing begun
