@@ -918,8 +918,8 @@ def cmd_atlas(args) -> int:
         base = _config_from_args(args)
         v_imps, thetas, ladder = _atlas_grid(args)
         workspace = _workspace(args)
-        rundir.check_workspace(workspace)
-        if args.action == "run":
+        if args.action == "run":          # status only reads: it makes no folder, writes nothing
+            rundir.check_workspace(workspace)
             deferred: set = set()
             points = atlas.run(base, workspace, v_imps, thetas, ladder, args.max_n,
                                args.budget_hours * 3600 if args.budget_hours else None,

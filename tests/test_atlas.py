@@ -591,3 +591,17 @@ def test_a_deferred_run_already_started_keeps_its_share_of_the_budget(tmp_path, 
     assert todo == []                                    # the other must not take its place
     todo = atlas._round(base, points, rows, tmp_path, grid["ladder"], budget, {})
     assert [cfg.run_id(c) for c in todo] == [begun]      # not deferred: it is finished first
+
+
+def test_status_writes_nothing_into_the_workspace(tmp_path, fake_sweep, capsys):
+    # before: it made a missing workspace folder and wrote a probe file into it (it is a reader)
+    ws = tmp_path / "ws"
+    assert cli.main(["atlas", "status", "--workspace", str(ws)]) == 2
+    assert "no catalogue in workspace" in capsys.readouterr().err and not ws.exists()
+    atlas.run(cfg.RunConfig(), ws, v_imps=(100.0,), thetas=(15.0,), progress=False)
+    before = {p: p.stat().st_mtime_ns for p in [ws, *ws.rglob("*")] if not p.name.endswith("-shm")}
+    assert cli.main(["atlas", "status", "--workspace", str(ws), "--v-imp", "100",
+                     "--theta", "15"]) == 0
+    assert "1 of 1 points converged" in capsys.readouterr().out
+    after = {p: p.stat().st_mtime_ns for p in [ws, *ws.rglob("*")] if not p.name.endswith("-shm")}
+    assert after == before
