@@ -660,7 +660,7 @@ def _lcdb_or_note(given: str, shape_rows) -> Path | None:
     """The LCDB table if it is there; else None, after saying what the output leaves out."""
     from . import observed
 
-    lcdb = Path(given)
+    lcdb = observed.beside_project(given) if Path(given) == _DEFAULT_LCDB else Path(given)
     if lcdb.exists():
         return lcdb
     unsized = observed.unsized_models(shape_rows)
@@ -686,7 +686,7 @@ def cmd_observed(args) -> int:
 
     if args.action == "stats":
         return _observed_stats(args)
-    folder = Path(args.source) if args.source else observed.DEFAULT_SHAPES_FOLDER
+    folder = Path(args.source) if args.source else observed.beside_project(observed.DEFAULT_SHAPES_FOLDER)
     if not (folder / "manifest.csv").exists():
         return _fail_input(f"no manifest.csv in {folder} (give --from DIR: a folder of DAMIT "
                            "text models with a manifest)")

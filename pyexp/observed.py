@@ -28,7 +28,7 @@ import numpy as np
 from . import remnants
 
 __all__ = ["ShapeModel", "read_damit", "polyhedron_moments", "inertia_axes", "measure",
-           "read_folder", "MeshError", "build_table", "lightcurve_constraints", "lcdb_diameters",
+           "read_folder", "MeshError", "beside_project", "build_table", "lightcurve_constraints", "lcdb_diameters",
            "shape_statistics", "shapes_table", "read_shapes_table", "unsized_models", "summary",
            "format_summary"]
 
@@ -277,6 +277,18 @@ LOCAL_SHAPES_TABLE = Path("catalog") / "observed_shapes.csv"
 DEFAULT_SHAPES_FOLDER = Path("..") / "shared" / "data" / "asteroid-shapes"
 #: the LCDB F-D basic table (CSV), seen from the project folder
 DEFAULT_LCDB = DEFAULT_SHAPES_FOLDER / "lcdb" / "lcdb_fd_basic_2020Mar25.csv"
+
+
+def beside_project(relative) -> Path:
+    """A default path written from the project folder (``DEFAULT_LCDB``,
+    ``DEFAULT_SHAPES_FOLDER``): from the working folder where it is there, else from the
+    project folder this package lies in (a checkout, an editable install), so that a command
+    run from another folder finds the same data; else as given (the caller says it is missing)."""
+    relative = Path(relative)
+    if relative.exists() or relative.is_absolute():
+        return relative
+    from_project = (Path(__file__).resolve().parent.parent / relative).resolve()
+    return from_project if from_project.exists() else relative
 
 
 def shapes_table(given=None):

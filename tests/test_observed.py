@@ -172,3 +172,21 @@ def test_the_shipped_table_is_what_the_code_derives_from_the_shared_models(tmp_p
     shipped = Path(__file__).resolve().parents[1] / "catalog" / "observed_shapes.csv"
     observed.build_table(SHARED, tmp_path / "again.csv")
     assert (tmp_path / "again.csv").read_text() == shipped.read_text()
+
+
+@pytest.mark.skipif(not (SHARED / "lcdb" / "lcdb_fd_basic_2020Mar25.csv").exists(),
+                    reason="the shared LCDB table is not on this machine")
+def test_observed_stats_finds_the_lcdb_from_another_folder(tmp_path, monkeypatch, capsys):
+    # before: the default was taken from the working folder only, so the same command from
+    # another folder left the lightcurves out (and the models sized by the LCDB)
+    from pyexp import cli
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    assert cli.main(["observed", "stats"]) == 0
+    here = capsys.readouterr()
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["observed", "stats"]) == 0
+    there = capsys.readouterr()
+    assert "lightcurves (LCDB)" in here.out and there.out == here.out
+    assert "no LCDB table" not in there.err
+    assert observed.beside_project(observed.DEFAULT_LCDB) == (SHARED / "lcdb" / "lcdb_fd_basic_2020Mar25.csv")
