@@ -724,15 +724,21 @@ def _plot_run(args) -> int:
         except (ValueError, AttributeError):      # a damaged run.json: only the plain message
             restored = None
         return _fail_input(f"run {run_dir.name} has no snapshots" + (
-            f" (restored from its record {restored.get('record')}, which keeps no snapshots: "
-            "compute it again to draw them)" if isinstance(restored, dict) else ""))
-    out = Path(args.out or (run_dir / f"{args.kind}_{args.color}_{args.axis}.png"))
+            f" (restored from its record {restored.get('record')}, which keeps no snapshots; "
+            f"to draw them, compute it again in another workspace: `pyexp run "
+            f"{run_dir / 'config.toml'} --workspace NEW`)" if isinstance(restored, dict) else ""))
+    out = _figure_path(args.out or (run_dir / f"{args.kind}_{args.color}_{args.axis}.png"))
+    if args.kind == "snapshot":
+        try:
+            snaps = [_snapshot_numbered(snaps, args.index)]
+        except ValueError as exc:
+            return _fail_input(str(exc))
+    if unreadable := [p for p in snaps if not _is_hdf5(p)]:
+        return _fail_io("plot", OSError(f"snapshot {unreadable[0]} cannot be read (not HDF5, or "
+                                        f"cut short){f' (and {len(unreadable) - 1} more)' if len(unreadable) > 1 else ''}"))
     try:
         if args.kind == "snapshot":
-            index = args.index if args.index is not None else len(snaps) - 1
-            if not -len(snaps) <= index < len(snaps):
-                return _fail_input(f"--index {index}: the run has {len(snaps)} snapshots")
-            plots.snapshot_figure(snaps[index], out, args.color, args.axis, pdf=args.pdf)
+            plots.snapshot_figure(snaps[0], out, args.color, args.axis, pdf=args.pdf)
         else:
             plots.sequence_figure(snaps, out, args.color, args.axis, pdf=args.pdf,
                                   extent_km=args.extent)
@@ -742,6 +748,47 @@ def _plot_run(args) -> int:
         return _fail_io("plot", exc)
     print(f"figure written to {out.resolve()}")
     return 0
+
+
+def _snapshot_numbered(snaps, index):
+    """The snapshot of --index: its number N (snap_NNNN.hdf5), not its place among the files
+    there (one may be missing); None is the last, and -1, -2 ... count from the last."""
+    numbers = {int(p.stem.split("_")[1]): p for p in snaps}
+    if index is None:
+        return snaps[-1]
+    picked = (snaps[index] if -len(snaps) <= index else None) if index < 0 else numbers.get(index)
+    if picked is None:
+        raise ValueError(f"--index {index}: the run has no such snapshot (it has numbers "
+                         f"{_ranges(sorted(numbers))})")
+    return picked
+
+
+def _figure_path(path) -> Path:
+    """An --out without a suffix gets .png, which is what matplotlib writes then (so that the
+    path printed is the file's)."""
+    path = Path(path)
+    return path if path.suffix else path.with_suffix(".png")
+
+
+def _ranges(numbers) -> str:
+    """0, 1, 2, 4, 5 -> '0-2, 4-5'."""
+    spans, start = [], None
+    for k, n in enumerate(numbers):
+        if start is None:
+            start = n
+        if k + 1 == len(numbers) or numbers[k + 1] != n + 1:
+            spans.append(f"{start}" if start == n else f"{start}-{n}")
+            start = None
+    return ", ".join(spans) or "none"
+
+
+def _is_hdf5(path) -> bool:
+    import h5py
+
+    try:
+        return bool(h5py.is_hdf5(path))
+    except OSError:
+        return False
 
 
 def _plot_catalogue(args, rows, out) -> int:
@@ -793,7 +840,7 @@ def cmd_plot(args) -> int:
     if not rows:
         return _fail_input("no runs selected")
     try:
-        return _plot_catalogue(args, rows, Path(args.out or (_workspace(args) / f"{args.kind}.png")))
+        return _plot_catalogue(args, rows, _figure_path(args.out or (_workspace(args) / f"{args.kind}.png")))
     except OSError as exc:
         return _fail_io("plot", exc)
 
@@ -1476,7 +1523,8 @@ def _add_plot(sub) -> None:
     p.add_argument("--friction-angle", dest="friction_angle", type=float, help="only this friction angle")
     p.add_argument("--seed", type=int, help="only this seed")
     p.add_argument("--run", help="run id or prefix (snapshot, sequence)")
-    p.add_argument("--index", type=int, help="snapshot number (default: the last)")
+    p.add_argument("--index", type=int, help="snapshot number, N of snap_NNNN.hdf5 (default: "
+                                             "the last; -1, -2 ... count from the last)")
     p.add_argument("--color", choices=["body", "damage", "density"], default="damage")
     p.add_argument("--axis", choices=["x", "y", "z"], default="z", help="projection axis")
     p.add_argument("--extent", type=float, help="sequence: half-width of every panel about the "

@@ -207,6 +207,10 @@ def test_a_figure_of_a_restored_run_says_it_has_no_snapshots_and_why(finished, t
                      "--out", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err
     assert f"run {rid} has no snapshots (restored from its record" in err
+    hint = f"`pyexp run {new / rid / 'config.toml'} --workspace NEW`"
+    assert hint in err
+    # the hint works: that configuration in a new workspace is the same run, computed again
+    assert cfg.run_id(cfg.load(new / rid / "config.toml")) == rid
     assert not (tmp_path / "x.png").exists()
 
 

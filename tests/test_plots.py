@@ -147,6 +147,36 @@ def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch, capsys):
     assert "--extent -1" in capsys.readouterr().err
 
 
+def test_index_is_the_snapshot_number_and_a_bad_snapshot_is_named(tmp_path, monkeypatch, capsys):
+    from pyexp import config as cfg, simulation
+
+    monkeypatch.setenv("PYEXP_CACHE", str(tmp_path / "cache"))
+    conf = cfg.from_dict({"impact": {"n_total": 300, "seed": 1},
+                          "output": {"t_end": 200.0, "snapshots": 4, "chunk_steps": 50}})
+    ws = tmp_path / "ws"
+    result = simulation.run(conf, ws, progress=False)
+    snap = result.run_dir / "snapshots"
+    (snap / "snap_0001.hdf5").unlink()                  # numbers 0, 2, 3 are left
+    drawn = []
+    monkeypatch.setattr(plots, "snapshot_figure", lambda path, out, *a, **k: drawn.append(path))
+    base = ["plot", "snapshot", "--run", result.run_id, "--workspace", str(ws)]
+    for index, name in (("2", "snap_0002.hdf5"), ("-1", "snap_0003.hdf5"), ("-3", "snap_0000.hdf5")):
+        assert cli.main(base + ["--index", index]) == 0
+        assert drawn.pop().name == name                # before: --index 2 drew snap_0003
+    for index in ("1", "4", "-4"):
+        assert cli.main(base + ["--index", index]) == 2
+        assert f"--index {index}: the run has no such snapshot (it has numbers 0, 2-3)" in \
+            capsys.readouterr().err
+    capsys.readouterr()
+    assert cli.main(base + ["--out", str(tmp_path / "fig")]) == 0          # no suffix
+    assert f"figure written to {tmp_path / 'fig.png'}" in capsys.readouterr().out
+    (snap / "snap_0002.hdf5").write_bytes(b"not hdf5")
+    for kind in ("snapshot", "sequence"):
+        argv = ["plot", kind, "--run", result.run_id, "--workspace", str(ws)]
+        assert cli.main(argv + (["--index", "2"] if kind == "snapshot" else [])) == 1
+        assert f"snapshot {snap / 'snap_0002.hdf5'} cannot be read" in capsys.readouterr().err
+
+
 def test_body_colours_are_one_per_body_with_their_names(tmp_path, monkeypatch):
     from matplotlib.colors import to_rgba
 
