@@ -322,7 +322,8 @@ class Catalogue:
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 self.unreadable.append(f"{record_path.parent}: {type(exc).__name__}: {exc}")
                 continue
-            runs.append(_clean(row_of_record(record)))
+            # where the run is now: a workspace copied or moved keeps the old path in run.json
+            runs.append(_clean(dict(row_of_record(record), run_dir=str(record_path.parent.resolve()))))
             outcomes += [_outcome_row(run_id, o) for o in measured]
         conn = self.db.conn
         with _damage_named(self.path), conn:   # one transaction: committed at the end, or rolled back

@@ -594,10 +594,14 @@ def _catalog_action(args, cat) -> int:
 def _list_of(text, kind, flag):
     from . import config as cfg
 
+    what = "integers" if kind is int else "numbers"
+    parts = [v.strip() for v in text.split(",")]
+    if not any(parts) or (len(parts) > 1 and not all(parts)):   # '' or '100,,200': a slip
+        raise cfg.ConfigError(f"--{flag} {text!r} must be a comma-separated list of {what}")
     try:
-        return [kind(v) for v in text.split(",") if v.strip()]
+        return [kind(v) for v in parts]
     except ValueError as exc:
-        raise cfg.ConfigError(f"--{flag} {text!r} must be a comma-separated list of numbers") from exc
+        raise cfg.ConfigError(f"--{flag} {text!r} must be a comma-separated list of {what}") from exc
 
 
 def cmd_sweep(args) -> int:
@@ -608,11 +612,11 @@ def cmd_sweep(args) -> int:
         base = _config_from_args(args)
         configs = sweep.grid(
             base,
-            v_imp=_list_of(args.v_imps, float, "v-imp") if args.v_imps else None,
-            theta_imp=_list_of(args.thetas, float, "theta") if args.thetas else None,
-            n_total=_list_of(args.ns, int, "n") if args.ns else None,
-            friction_angle=_list_of(args.frictions, float, "friction-angle") if args.frictions else None,
-            seeds=_list_of(args.seeds, int, "seeds") if args.seeds else None)
+            v_imp=_list_of(args.v_imps, float, "v-imp") if args.v_imps is not None else None,
+            theta_imp=_list_of(args.thetas, float, "theta") if args.thetas is not None else None,
+            n_total=_list_of(args.ns, int, "n") if args.ns is not None else None,
+            friction_angle=_list_of(args.frictions, float, "friction-angle") if args.frictions is not None else None,
+            seeds=_list_of(args.seeds, int, "seeds") if args.seeds is not None else None)
         workspace = _workspace(args)
         _records_folder(args.records)
         deadline = _deadline(args.deadline_hours)
@@ -904,9 +908,9 @@ def cmd_qstar(args) -> int:
 def _atlas_grid(args):
     from . import atlas
 
-    v_imps = _list_of(args.v_imps, float, "v-imp") if args.v_imps else atlas.STUDY_V_IMPS
-    thetas = _list_of(args.thetas, float, "theta") if args.thetas else atlas.STUDY_THETAS
-    ladder = tuple(_list_of(args.ladder, int, "ladder")) if args.ladder else atlas.LADDER
+    v_imps = _list_of(args.v_imps, float, "v-imp") if args.v_imps is not None else atlas.STUDY_V_IMPS
+    thetas = _list_of(args.thetas, float, "theta") if args.thetas is not None else atlas.STUDY_THETAS
+    ladder = tuple(_list_of(args.ladder, int, "ladder")) if args.ladder is not None else atlas.LADDER
     from . import config as cfg
 
     if len(ladder) < 2 or any(b <= a for a, b in zip(ladder, ladder[1:])) or ladder[0] < 1:
@@ -941,9 +945,10 @@ def _deadline(hours: float | None) -> float | None:
 
 
 def _print_atlas(points, ladder) -> None:
-    print("v_imp  theta  " + "  ".join(f"{n:>13d}" for n in ladder) + "  converged  reason")
+    # as wide as the longest class name ("super-catastrophic"), so that none is cut
+    print("v_imp  theta  " + "  ".join(f"{n:>18d}" for n in ladder) + "  converged  reason")
     for p in points:
-        cells = "  ".join(f"{(p.classes.get(n) or '-'):>13.13s}" for n in ladder)
+        cells = "  ".join(f"{(p.classes.get(n) or '-'):>18s}" for n in ladder)
         print(f"{p.v_imp:5g}  {p.theta_imp:5g}  {cells}  {'yes' if p.converged else 'no ':>9s}  "
               f"{p.reason}")
     done = sum(p.converged for p in points)
@@ -1059,7 +1064,7 @@ def _add_atlas(sub) -> None:
                         "two rungs) have recorded this many wall-clock hours in all, finished "
                         "or not (status: say which points it stopped)")
     p.add_argument("--t-end", dest="t_end", type=float, help="simulated end time of each run (s)")
-    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots per run")
+    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots from t = 0 to t_end (0 or 1: at t_end only)")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="any configuration value")
     p.add_argument("--workers", type=int, default=2, help="concurrent runs (default 2)")
     p.add_argument("--threads-per-run", dest="threads_per_run", type=int, default=1,
@@ -1090,7 +1095,7 @@ def _population(args, synthetic: str | None):
 
     if synthetic is not None:
         rms = velocities.parse_synthetic(synthetic)
-        a_range = tuple(_list_of(args.a_range, float, "a-range")) if args.a_range else \
+        a_range = tuple(_list_of(args.a_range, float, "a-range")) if args.a_range is not None else \
             velocities.DEFAULT_A_RANGE_AU
         if len(a_range) != 2:
             raise ValueError(f"--a-range {args.a_range!r} must be A_MIN,A_MAX (AU)")
@@ -1117,6 +1122,17 @@ def _population(args, synthetic: str | None):
                                               "albedo": args.albedo, "n_orbits": len(table)}
 
 
+def _whole_number(text: str) -> int:
+    """An integer flag that also takes the form its help writes, e.g. 1e6."""
+    try:
+        value = float(text)
+        if value == int(value):
+            return int(value)
+    except (ValueError, OverflowError):
+        pass
+    raise argparse.ArgumentTypeError(f"invalid whole number: {text!r}")
+
+
 def _check_population_args(args) -> None:
     """Every numeric flag of `velocities` and `odds`, before any compute (ValueError naming it)."""
     def finite(x):
@@ -1138,6 +1154,15 @@ def _check_population_args(args) -> None:
     below = getattr(args, "below", None)
     if below is not None and not (finite(below) and below >= 0):
         raise ValueError(f"--below {below} m/s must be a finite number >= 0")
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed} must be >= 0 (numpy's random generator)")
+    min_diameter = getattr(args, "min_diameter", None)
+    if min_diameter is not None:
+        if not (finite(min_diameter) and min_diameter >= 0):
+            raise ValueError(f"--min-diameter {min_diameter} km must be a finite number >= 0")
+        if getattr(args, "synthetic", None) and not getattr(args, "orbits", None):
+            raise ValueError("--min-diameter selects bodies of an orbit file (--orbits); a "
+                             "synthetic population has no sizes")
 
 
 def _read_speeds(path):
@@ -1318,7 +1343,7 @@ def _add_population_args(p, synthetic_help: str) -> None:
     p.add_argument("--a-range", dest="a_range", help="semimajor axes of a synthetic population, "
                                                      "A_MIN,A_MAX in AU (default 2.06,3.28)")
     p.add_argument("--seed", type=int, default=0, help="random seed (populations, pair draws)")
-    p.add_argument("--max-pairs", dest="max_pairs", type=int, default=1_000_000,
+    p.add_argument("--max-pairs", dest="max_pairs", type=_whole_number, default=1_000_000,
                    help="pairs drawn at random where there are more (default 1e6)")
     p.add_argument("--nodes", type=int, default=32, help="Gauss-Legendre points per dimension")
     p.add_argument("--v-esc", dest="v_esc", type=float,
@@ -1380,7 +1405,7 @@ def _add_qstar(sub) -> None:
                    help="friction angle of damaged rock (deg)")
     p.add_argument("--seed", type=int, help="random seed of the initial conditions and flaws")
     p.add_argument("--t-end", dest="t_end", type=float, help="simulated end time of each run (s)")
-    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots per run")
+    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots from t = 0 to t_end (0 or 1: at t_end only)")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="any configuration value")
     p.add_argument("--out", help="JSON of the search (default WORKSPACE/qstar-....json)")
     p.add_argument("--allow-code-change", dest="allow_code_change", action="store_true",
@@ -1430,7 +1455,7 @@ def _add_run(sub) -> None:
                    "(basalt, ice)")
     _add_body_flags(p)
     p.add_argument("--t-end", dest="t_end", type=float, help="simulated end time (s)")
-    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots up to t_end")
+    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots from t = 0 to t_end (0 or 1: at t_end only)")
     p.add_argument("--checkpoint-interval", dest="checkpoint_interval", type=float,
                    help="wall-clock seconds between checkpoints")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
@@ -1470,7 +1495,7 @@ def _add_sweep(sub) -> None:
     p.add_argument("--friction-angle", dest="frictions", help="friction angles (deg), comma-separated")
     p.add_argument("--seeds", help="seeds, comma-separated")
     p.add_argument("--t-end", dest="t_end", type=float, help="simulated end time (s)")
-    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots per run")
+    p.add_argument("--snapshots", type=int, help="evenly spaced snapshots from t = 0 to t_end (0 or 1: at t_end only)")
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="any configuration value")
     p.add_argument("--engine", choices=["local", "dask"], default="local")
     p.add_argument("--workers", type=int, default=2, help="concurrent runs (default 2)")
@@ -1589,8 +1614,26 @@ def _add_bench(sub) -> None:
     p.set_defaults(func=cmd_bench)
 
 
+class _Version(argparse.Action):
+    """--version: the version, revision and sources digest that every run records (the
+    provenance module imported only when it is asked for)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from . import provenance
+
+        info = provenance.code_info()
+        print(f"pyexp {provenance.code_revision()} (sources {info['source_sha256'] or 'unknown'}, "
+              f"{info['compiler']}, {info['flags']})")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pyexp", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action=_Version,
+                        help="the version, git revision and sources digest, as runs record them")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_add_demo, _add_verify, _add_run, _add_sweep, _add_catalog, _add_plot,
                 _add_observed, _add_analyse, _add_bench, _add_qstar, _add_atlas,

@@ -50,8 +50,9 @@ class RunBusy(RuntimeError):
 
 
 def workspace_path(workspace=None) -> Path:
-    """The workspace folder: ``workspace``, else ``$PYEXP_WORKSPACE``, else ``./runs``."""
-    return Path(workspace or os.environ.get("PYEXP_WORKSPACE", "runs"))
+    """The workspace folder: ``workspace``, else ``$PYEXP_WORKSPACE``, else ``./runs`` (an
+    empty ``$PYEXP_WORKSPACE`` counts as unset, not as the working folder)."""
+    return Path(workspace or os.environ.get("PYEXP_WORKSPACE") or "runs")
 
 
 def check_workspace(workspace: Path) -> None:
@@ -113,7 +114,13 @@ class RunDirectory:
         atomic_write_text(self.record_path, json.dumps(record, indent=1))
 
     def read_outcomes(self) -> list:
-        return json.loads(self.outcomes_path.read_text()) if self.outcomes_path.exists() else []
+        if not self.outcomes_path.exists():
+            return []
+        try:
+            return json.loads(self.outcomes_path.read_text())
+        except ValueError as exc:
+            raise ValueError(f"{self.outcomes_path} cannot be read ({exc}); `pyexp run` of the "
+                             "run's configuration sets it aside and computes the run again") from exc
 
     def write_outcomes(self, outcomes: list) -> None:
         atomic_write_text(self.outcomes_path, json.dumps(outcomes, indent=1))
