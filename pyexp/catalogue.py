@@ -30,6 +30,7 @@ import os
 import random
 import re
 import sqlite3
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,7 +166,14 @@ class Catalogue:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         _refuse_folder(self.path)
+        emptied = self.path.is_file() and not _has_runs_table(self.path)
         self.db = sqlite_utils.Database(_connect_writer(self.path))
+        if emptied and any(self.path.parent.glob("*/run.json")):
+            # a file without tables (cut to 0 bytes, a `touch`) beside run directories: SQLite
+            # takes it for a new database, and the runs would vanish from every listing
+            n = self.rebuild(self.path.parent)
+            print(f"pyexp: the catalogue {self.path} had no tables: made again from the {n} "
+                  "run directories beside it", file=sys.stderr)
 
     def _writable(self):
         if self.readonly:
@@ -492,6 +500,20 @@ def _is_damage(exc: BaseException) -> bool:
     # no code: only the plain DatabaseError says "damaged"; ProgrammingError, InterfaceError
     # and the others are a bad statement or a bad use, not a bad file
     return type(exc) is sqlite3.DatabaseError
+
+
+def _has_runs_table(path: Path) -> bool:
+    """Whether the file has the runs table; True where it cannot be read at all (the writer's
+    opening then names the damage)."""
+    try:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            return conn.execute("SELECT count(*) FROM sqlite_master WHERE type = 'table' AND "
+                                "name = 'runs'").fetchone()[0] > 0
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        return True
 
 
 def _refuse_folder(path: Path) -> None:

@@ -249,3 +249,26 @@ def test_rebuild_at_interrupts_the_dead_runs_it_finds(tmp_path):
     done = Catalogue.rebuild_at(ws / "catalog.sqlite", ws)
     assert done.runs == 2 and done.interrupted == ["dead02"]
     assert json.loads(rd.record_path.read_text())["status"] == "interrupted"
+
+
+def test_a_writer_on_an_empty_catalogue_file_indexes_the_runs_beside_it(tmp_path, capsys):
+    # before: SQLite took the empty file for a new database, and the workspace's runs vanished
+    # from every listing until a `catalog rebuild`
+    import json
+
+    ws = tmp_path / "ws"
+    for k in range(3):
+        run_dir = ws / f"{k:016x}"
+        run_dir.mkdir(parents=True)
+        (run_dir / "run.json").write_text(json.dumps({"run_id": run_dir.name, "status": "done"}))
+    (ws / "catalog.sqlite").write_bytes(b"")
+    cat = Catalogue(ws / "catalog.sqlite")
+    try:
+        assert sorted(r["run_id"] for r in cat.runs()) == [f"{k:016x}" for k in range(3)]
+    finally:
+        cat.close()
+    assert "had no tables: made again from the 3 run directories" in capsys.readouterr().err
+    fresh = tmp_path / "fresh"                      # a new workspace: nothing to index, no word
+    Catalogue(fresh / "catalog.sqlite").close()
+    Catalogue(fresh / "catalog.sqlite").close()
+    assert capsys.readouterr().err == ""
