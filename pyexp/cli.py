@@ -528,6 +528,10 @@ def cmd_catalog(args) -> int:
     from .catalogue import CatalogueDamaged
 
     try:
+        if args.action in ("list", "rebuild") and args.arg is not None:
+            return _fail_input(f"catalog {args.action} takes no argument (given {args.arg!r}); "
+                               "`pyexp catalog show RUN_ID` shows one run, `catalog query SQL` "
+                               "selects")
         if args.action == "rebuild":
             return _rebuild(args)
         if args.action in ("archive", "restore"):

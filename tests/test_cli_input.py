@@ -105,3 +105,10 @@ def test_the_atlas_table_cuts_no_class_name(capsys):
     cli._print_atlas([point], (2000, 4000))
     out = capsys.readouterr().out
     assert "super-catastrophic" in out and "before contact" in out
+
+
+def test_catalog_list_and_rebuild_take_no_argument(tmp_path, capsys):
+    for action in ("list", "rebuild"):
+        assert cli.main(["catalog", action, "v_imp > 100", "--workspace", str(tmp_path)]) == 2
+        assert f"catalog {action} takes no argument (given 'v_imp > 100')" in capsys.readouterr().err
+    assert not (tmp_path / "catalog.sqlite").exists()
