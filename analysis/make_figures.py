@@ -25,7 +25,8 @@ def main():
     parser.add_argument("--out", help="output folder (default WORKSPACE/figures)")
     parser.add_argument("--where", help="SQL condition on the runs table")
     parser.add_argument("--shapes", help="observed-shape table (default: as pyexp plot compare)")
-    parser.add_argument("--lcdb", default=str(observed.DEFAULT_LCDB), help="LCDB F-D basic table (CSV)")
+    parser.add_argument("--lcdb", default=str(observed.beside_project(observed.DEFAULT_LCDB)),
+                        help="LCDB F-D basic table (CSV)")
     parser.add_argument("--pdf", action="store_true")
     args = parser.parse_args()
     out = Path(args.out or Path(args.workspace) / "figures")

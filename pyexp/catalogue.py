@@ -98,12 +98,16 @@ OUTCOME_COLUMNS = {
 _SPIN_COLUMNS = ("target_spin", "impactor_spin")
 
 
-def row_of_record(record: dict) -> dict:
+def row_of_record(record: dict, run_dir=None) -> dict:
     """The ``runs`` row of a run directory's ``run.json`` record: its catalogue columns, with
     the ``code`` provenance dict summarised as ``code_build`` (compiler, flags, build type,
     native/portable) beside ``code_revision``, and a spin vector (``target_spin``,
-    ``impactor_spin``) given as a list of three numbers stored as its JSON text."""
+    ``impactor_spin``) given as a list of three numbers stored as its JSON text. ``run_dir``:
+    where the run directory is now (a workspace copied or moved keeps the old path in its
+    run.json), which the row then gives."""
     row = {k: v for k, v in record.items() if k in RUN_COLUMNS}
+    if run_dir is not None:
+        row["run_dir"] = str(Path(run_dir).resolve())
     code = record.get("code")
     if isinstance(code, dict):
         row["code_source"] = code.get("source_sha256")
@@ -158,7 +162,7 @@ class Catalogue:
     (runs, sweeps, ``rebuild``) open it read-write, which creates it and adds the columns a
     catalogue made by an older version lacks."""
 
-    def __init__(self, path, readonly: bool = False):
+    def __init__(self, path, readonly: bool = False, _index_runs: bool = True):
         self.path = Path(path)
         self.readonly = readonly
         if readonly:
@@ -166,14 +170,17 @@ class Catalogue:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         _refuse_folder(self.path)
-        emptied = self.path.is_file() and not _has_runs_table(self.path)
-        self.db = sqlite_utils.Database(_connect_writer(self.path))
-        if emptied and any(self.path.parent.glob("*/run.json")):
-            # a file without tables (cut to 0 bytes, a `touch`) beside run directories: SQLite
-            # takes it for a new database, and the runs would vanish from every listing
+        conn, created = _connect_writer(self.path)
+        self.db = sqlite_utils.Database(conn)
+        if created and _index_runs and any(self.path.parent.glob("*/run.json")):
+            # the runs table made just now (by this process alone: under the write lock) beside
+            # run directories: the file was deleted, emptied or cut to 0 bytes (SQLite takes
+            # that for a new database), and the runs would vanish from every listing
             n = self.rebuild(self.path.parent)
-            print(f"pyexp: the catalogue {self.path} had no tables: made again from the {n} "
-                  "run directories beside it", file=sys.stderr)
+            print(f"pyexp: the catalogue {self.path} had no runs table: made again from the "
+                  f"{n} run directories beside it"
+                  + (f" ({len(self.unreadable)} left out, cannot be read)" if self.unreadable else ""),
+                  file=sys.stderr)
 
     def _writable(self):
         if self.readonly:
@@ -330,8 +337,7 @@ class Catalogue:
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 self.unreadable.append(f"{record_path.parent}: {type(exc).__name__}: {exc}")
                 continue
-            # where the run is now: a workspace copied or moved keeps the old path in run.json
-            runs.append(_clean(dict(row_of_record(record), run_dir=str(record_path.parent.resolve()))))
+            runs.append(_clean(row_of_record(record, record_path.parent)))
             outcomes += [_outcome_row(run_id, o) for o in measured]
         conn = self.db.conn
         with _damage_named(self.path), conn:   # one transaction: committed at the end, or rolled back
@@ -351,10 +357,10 @@ class Catalogue:
         path = Path(path)
         set_aside = None
         try:
-            cat = cls(path)
+            cat = cls(path, _index_runs=False)        # indexed once, below
         except CatalogueDamaged:
             set_aside = _set_aside(path)
-            cat = cls(path)
+            cat = cls(path, _index_runs=False)
         try:
             n = cat.rebuild(workspace)
             interrupted = cat.mark_dead_runs(workspace)
@@ -399,7 +405,7 @@ class Catalogue:
         except (OSError, ValueError) as exc:                # a truncated run.json: left as it is
             record, unreadable = {}, exc
         if record.get("status", "running") != "running":    # it ended meanwhile: its record wins
-            self.upsert_run(row_of_record(record))
+            self.upsert_run(row_of_record(record, rd.path))
             return False
         error = DEAD_RUN_ERROR.format(pid=record.get("pid", "unknown"),
                                       host=record.get("host") or row.get("host") or "unknown")
@@ -502,20 +508,6 @@ def _is_damage(exc: BaseException) -> bool:
     return type(exc) is sqlite3.DatabaseError
 
 
-def _has_runs_table(path: Path) -> bool:
-    """Whether the file has the runs table; True where it cannot be read at all (the writer's
-    opening then names the damage)."""
-    try:
-        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
-        try:
-            return conn.execute("SELECT count(*) FROM sqlite_master WHERE type = 'table' AND "
-                                "name = 'runs'").fetchone()[0] > 0
-        finally:
-            conn.close()
-    except sqlite3.Error:
-        return True
-
-
 def _refuse_folder(path: Path) -> None:
     """CatalogueDamaged where the catalogue's path is a folder (SQLite says only "unable to open
     database file"): ``rebuild_at`` then moves it aside like a damaged file."""
@@ -550,10 +542,11 @@ def _is_locked(exc: sqlite3.OperationalError) -> bool:
     return "locked" in str(exc) or "busy" in str(exc)
 
 
-def _connect_writer(path: Path) -> sqlite3.Connection:
-    """A read-write connection to ``path`` with its schema set up (created if new, columns
-    added if old, WAL): CatalogueDamaged if the file is no SQLite database or a damaged one;
-    safe when several processes do it at the same moment."""
+def _connect_writer(path: Path) -> tuple:
+    """(a read-write connection to ``path`` with its schema set up (created if new, columns
+    added if old, WAL), whether this call made the runs table): CatalogueDamaged if the file
+    is no SQLite database or a damaged one; safe when several processes do it at the same
+    moment (one of them makes the table)."""
     # the busy timeout makes this connection wait for another process's write transaction
     # (a run saving its status, another writer setting the schema up) instead of failing
     conn = sqlite3.connect(str(path), timeout=BUSY_TIMEOUT_S)
@@ -561,7 +554,7 @@ def _connect_writer(path: Path) -> sqlite3.Connection:
         pause = _SETUP_PAUSE_S
         for attempt in range(1, _SETUP_ATTEMPTS + 1):
             try:
-                _set_up_schema(conn)
+                created = _set_up_schema(conn)
                 break
             except sqlite3.OperationalError as exc:
                 if not _is_locked(exc):
@@ -582,10 +575,10 @@ def _connect_writer(path: Path) -> sqlite3.Connection:
     except BaseException:
         conn.close()
         raise
-    return conn
+    return conn, created
 
 
-def _set_up_schema(conn: sqlite3.Connection) -> None:
+def _set_up_schema(conn: sqlite3.Connection) -> bool:
     """WAL (switched only when not already: the switch needs the file to itself), then both
     tables, the index and any missing columns in one IMMEDIATE transaction: it takes the write
     lock before looking at the schema, so two processes never both find a table missing (and
@@ -600,6 +593,8 @@ def _set_up_schema(conn: sqlite3.Connection) -> None:
     db = sqlite_utils.Database(conn, recursive_triggers=False, execute_plugins=False)
     conn.execute("BEGIN IMMEDIATE")
     try:
+        created = not conn.execute("SELECT count(*) FROM sqlite_master WHERE type = 'table' "
+                                   "AND name = 'runs'").fetchone()[0]
         conn.execute(db.create_table_sql("runs", RUN_COLUMNS, pk="run_id", if_not_exists=True))
         conn.execute(db.create_table_sql("outcomes", OUTCOME_COLUMNS, pk=("run_id", "t"),
                                          if_not_exists=True))
@@ -610,3 +605,4 @@ def _set_up_schema(conn: sqlite3.Connection) -> None:
     except BaseException:
         conn.rollback()
         raise
+    return created

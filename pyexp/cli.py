@@ -29,6 +29,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -276,8 +277,8 @@ def _check_output(flag: str, path, folder: bool = False) -> None:
 
 
 def _records_folder(path) -> None:
-    """--records: made now, so that a folder that cannot be made is refused before any compute
-    (a record that cannot be written after a run of hours is only a warning)."""
+    """--records, checked before any compute (the sweep makes the folder before its first run,
+    so that a record cannot fail to be written only after a run of hours)."""
     from .config import ConfigError
 
     if path is None:
@@ -285,10 +286,6 @@ def _records_folder(path) -> None:
     if not str(path).strip():
         raise ConfigError("--records '' needs a folder")
     _check_output("--records", path, folder=True)
-    try:
-        Path(path).mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--records {path}: the folder cannot be made ({exc.strerror})") from exc
 
 
 def _fail_io(command: str, exc: OSError) -> int:
@@ -500,7 +497,7 @@ def _restore(args) -> int:
     def catalogue_it(run_dir):
         done = done_record(run_dir)
         if done is not None:
-            cat.upsert_run(row_of_record(done[0]))
+            cat.upsert_run(row_of_record(done[0], run_dir))
             cat.set_outcomes(done[0]["run_id"], done[1])
 
     try:
@@ -761,10 +758,11 @@ def _plot_run(args) -> int:
 def _snapshot_numbered(snaps, index):
     """The snapshot of --index: its number N (snap_NNNN.hdf5), not its place among the files
     there (one may be missing); None is the last, and -1, -2 ... count from the last."""
-    numbers = {int(p.stem.split("_")[1]): p for p in snaps}
+    numbers = {int(m.group(1)): p for p in snaps if (m := re.fullmatch(r"snap_(\d+)", p.stem))}
+    ordered = [numbers[k] for k in sorted(numbers)] or snaps     # a stray name is not counted
     if index is None:
-        return snaps[-1]
-    picked = (snaps[index] if -len(snaps) <= index else None) if index < 0 else numbers.get(index)
+        return ordered[-1]
+    picked = (ordered[index] if -len(ordered) <= index else None) if index < 0 else numbers.get(index)
     if picked is None:
         raise ValueError(f"--index {index}: the run has no such snapshot (it has numbers "
                          f"{_ranges(sorted(numbers))})")
@@ -1654,6 +1652,8 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except BrokenPipeError:
+        if not _stdout_closed():
+            raise                        # another pipe (a worker's, a socket): a real error
         # the reader of the output left (`pyexp catalog query ... | head`): what was computed
         # is saved already; no traceback, and the shell's status for a closed pipe
         # (128 + SIGPIPE), as the command-line tools give. stdout goes to /dev/null so that
@@ -1661,6 +1661,17 @@ def main(argv=None) -> int:
         with contextlib.suppress(OSError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 128 + signal.SIGPIPE
+
+
+def _stdout_closed() -> bool:
+    """Whether stdout's reader has gone (a flush meets the broken pipe)."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return True
+    except (OSError, ValueError):
+        return False
+    return False
 
 
 if __name__ == "__main__":

@@ -252,8 +252,9 @@ def find_run_dir(run, workspace=None) -> Path:
     """The directory of run id ``run`` (or a unique prefix of one) in the workspace. Anything
     but hex digits is a ValueError, so that no path or glob pattern reaches outside it."""
     ws = workspace_path(workspace)
-    if not re.fullmatch(r"[0-9a-f]{1,16}", str(run)):
+    if not re.fullmatch(r"[0-9a-fA-F]{1,16}", str(run)):
         raise ValueError(f"run {run!r} is not a run id (16 hex digits, or the first few of them)")
+    run = str(run).lower()                      # run ids are written in lower case
     exact = ws / run
     if (exact / "run.json").exists():
         return exact

@@ -175,7 +175,9 @@ def _done_payload(run_dir: Path):
     done = done_record(run_dir)
     if done is None:
         return None
-    return {"record": done[0], "outcomes": done[1], "status": "done"}
+    # where the run is now (a moved workspace's run.json keeps the old path)
+    return {"record": dict(done[0], run_dir=str(Path(run_dir).resolve())), "outcomes": done[1],
+            "status": "done"}
 
 
 def _check_memory(configs, workers) -> None:
@@ -218,16 +220,18 @@ def deadline_costs(configs, workspace=None, factor: float = DEADLINE_COST_FACTOR
     The walls are those of the threads the done runs had."""
     ws = workspace_path(workspace)
     path = ws / "catalog.sqlite"
-    if not path.exists():
-        return {}
-    cat = Catalogue(path, readonly=True)
     try:
-        rows = cat.runs()
-    finally:
-        cat.close()
+        cat = Catalogue(path, readonly=True)
+        try:
+            rows = cat.runs()
+        finally:
+            cat.close()
+    except (OSError, ValueError):       # none, or damaged: no estimate (the sweep's writer says)
+        return {}
     rates = {}
     for r in rows:
-        if r.get("status") == "done" and r.get("wall_seconds") and r.get("t"):
+        if r.get("status") == "done" and r.get("wall_seconds") and r.get("t") \
+                and r.get("n_requested"):
             rates.setdefault(int(r["n_requested"]), []).append(float(r["wall_seconds"]) / float(r["t"]))
     per_n = scaled_costs({n: statistics.median(v) for n, v in rates.items()},
                          {c.impact.n_total for c in configs})
@@ -276,6 +280,12 @@ def sweep(configs, workspace=None, engine: str = "local", workers: int = 2,
     for conf in configs:
         simulation.validate(conf)
     _check_memory(configs, workers)
+    if records_dir is not None:
+        try:                   # made now: a record must not fail only after a run of hours
+            Path(records_dir).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise cfg.ConfigError(f"records_dir = {str(records_dir)!r}: the folder cannot be "
+                                  f"made ({exc.strerror or exc})") from exc
     busy_until = time.time() + BUSY_WAIT_S
     ws = workspace_path(workspace)
     check_workspace(ws)

@@ -126,11 +126,11 @@ def test_rebuild_is_one_transaction(ws, tmp_path, monkeypatch):
     calls = []
     real = catalogue.row_of_record
 
-    def fails_on_the_fifth(record):
+    def fails_on_the_fifth(record, run_dir=None):
         calls.append(record["run_id"])
         if len(calls) == 5:
             raise OSError(27, "File too large")
-        return real(record)
+        return real(record, run_dir)
 
     monkeypatch.setattr(catalogue, "row_of_record", fails_on_the_fifth)
     cat = Catalogue(rebuild_ws / "catalog.sqlite")

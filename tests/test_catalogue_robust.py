@@ -267,8 +267,45 @@ def test_a_writer_on_an_empty_catalogue_file_indexes_the_runs_beside_it(tmp_path
         assert sorted(r["run_id"] for r in cat.runs()) == [f"{k:016x}" for k in range(3)]
     finally:
         cat.close()
-    assert "had no tables: made again from the 3 run directories" in capsys.readouterr().err
+    assert "had no runs table: made again from the 3 run directories" in capsys.readouterr().err
     fresh = tmp_path / "fresh"                      # a new workspace: nothing to index, no word
     Catalogue(fresh / "catalog.sqlite").close()
     Catalogue(fresh / "catalog.sqlite").close()
     assert capsys.readouterr().err == ""
+    # a deleted catalogue is made again the same way; `catalog rebuild` indexes once, quietly
+    (ws / "catalog.sqlite").unlink()
+    for side in ("-wal", "-shm"):
+        (ws / f"catalog.sqlite{side}").unlink(missing_ok=True)
+    cat = Catalogue(ws / "catalog.sqlite")
+    assert len(cat.runs()) == 3
+    cat.close()
+    assert "made again from the 3 run directories" in capsys.readouterr().err
+    (ws / "catalog.sqlite").write_bytes(b"")
+    for side in ("-wal", "-shm"):
+        (ws / f"catalog.sqlite{side}").unlink(missing_ok=True)
+    assert Catalogue.rebuild_at(ws / "catalog.sqlite", ws).runs == 3
+    assert capsys.readouterr().err == ""
+
+
+def test_several_writers_opening_an_empty_catalogue_at_once_index_it_once(tmp_path):
+    # the runs table is made under the write lock by one of them: only that one indexes
+    import json
+    import subprocess
+    import sys
+
+    ws = tmp_path / "ws"
+    for k in range(3):
+        run_dir = ws / f"{k:016x}"
+        run_dir.mkdir(parents=True)
+        (run_dir / "run.json").write_text(json.dumps({"run_id": run_dir.name, "status": "done"}))
+    (ws / "catalog.sqlite").write_bytes(b"")
+    code = ("import sys; from pyexp.catalogue import Catalogue; "
+            "Catalogue(sys.argv[1]).close()")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(ws / "catalog.sqlite")],
+                              stderr=subprocess.PIPE, text=True) for _ in range(6)]
+    errs = [p.communicate(timeout=120)[1] for p in procs]
+    assert all(p.returncode == 0 for p in procs), errs
+    assert sum("made again from the 3 run directories" in e for e in errs) == 1, errs
+    cat = Catalogue(ws / "catalog.sqlite", readonly=True)
+    assert len(cat.runs()) == 3
+    cat.close()

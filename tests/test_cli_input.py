@@ -112,3 +112,13 @@ def test_catalog_list_and_rebuild_take_no_argument(tmp_path, capsys):
         assert cli.main(["catalog", action, "v_imp > 100", "--workspace", str(tmp_path)]) == 2
         assert f"catalog {action} takes no argument (given 'v_imp > 100')" in capsys.readouterr().err
     assert not (tmp_path / "catalog.sqlite").exists()
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_not_hidden(monkeypatch):
+    # only a closed stdout (`| head`) is the quiet exit 141; another pipe's error is raised
+    def broken(args):
+        raise BrokenPipeError(32, "Broken pipe (a worker's)")
+
+    monkeypatch.setattr(cli, "cmd_catalog", broken)
+    with pytest.raises(BrokenPipeError, match="a worker's"):
+        cli.main(["catalog", "list"])

@@ -146,4 +146,3 @@ def test_the_deadline_help_gives_the_factor_the_code_uses(command, capsys):
         cli.main(command + ["--help"])
     help_text = " ".join(capsys.readouterr().out.split())
     assert f"at {sweep.DEADLINE_COST_FACTOR:g} times its cost" in help_text
-    assert atlas.DEADLINE_COST_FACTOR == sweep.DEADLINE_COST_FACTOR

@@ -1,6 +1,7 @@
 """Figures from a small catalogue made by the test: non-blank images."""
 
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -157,6 +158,7 @@ def test_index_is_the_snapshot_number_and_a_bad_snapshot_is_named(tmp_path, monk
     result = simulation.run(conf, ws, progress=False)
     snap = result.run_dir / "snapshots"
     (snap / "snap_0001.hdf5").unlink()                  # numbers 0, 2, 3 are left
+    shutil.copy(snap / "snap_0000.hdf5", snap / "snap_final.hdf5")   # a stray name: not numbered
     drawn = []
     monkeypatch.setattr(plots, "snapshot_figure", lambda path, out, *a, **k: drawn.append(path))
     base = ["plot", "snapshot", "--run", result.run_id, "--workspace", str(ws)]

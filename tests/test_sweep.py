@@ -5,6 +5,7 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -176,17 +177,32 @@ def test_the_sweep_command_defers_by_its_deadline_and_names_a_bad_one(env, capsy
     for bad in ("0", "-1", "nan", "inf"):
         assert cli.main(flags + ["--v-imp", "100", "--deadline-hours", bad]) == 2
         assert f"--deadline-hours {float(bad)} must be > 0" in capsys.readouterr().err
-    for bad, says in (("", "--records '' needs a folder"),
-                      ("/proc/records", "--records /proc/records: the folder cannot be made")):
-        assert cli.main(flags + ["--v-imp", "100", "--records", bad]) == 2
-        assert says in capsys.readouterr().err
+    cant = tmp_path / "cannot-be-made"
+    real_mkdir = Path.mkdir
+
+    def mkdir(self, *args, **kwargs):          # a folder the file system refuses (EACCES)
+        if self == cant:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_mkdir(self, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Path, "mkdir", mkdir)
+        for bad, says in (("", "--records '' needs a folder"),
+                          (str(cant), f"records_dir = '{cant}': the folder cannot be made "
+                                      "(Permission denied)")):
+            assert cli.main(flags + ["--v-imp", "100", "--records", bad]) == 2
+            assert says in capsys.readouterr().err
+    # refused for another reason first: the folder is not made
+    assert cli.main(flags + ["--v-imp", "100", "--records", str(tmp_path / "r2"), "--scheduler",
+                             "tcp://127.0.0.1:1"]) == 2
+    assert not (tmp_path / "r2").exists()
     assert not env.exists() or not [p for p in env.iterdir() if p.is_dir()]   # nothing begun
     assert cli.main(flags + ["--v-imp", "100", "--records", str(tmp_path / "records")]) == 0
     capsys.readouterr()
     (row,), _ = _rows(env)
     assert [p.name for p in (tmp_path / "records").iterdir()] == [row["run_id"] + ".json.gz"]
-    # a second of deadline: the done run's rate says the other two would not end by it
-    assert cli.main(flags + ["--v-imp", "100,150,200", "--deadline-hours", str(1 / 3600)]) == 0
+    # 0.4 ms of deadline: the done run's rate says the other two would not end by it
+    assert cli.main(flags + ["--v-imp", "100,150,200", "--deadline-hours", "1e-7"]) == 0
     out = capsys.readouterr().out
     assert "3 runs, 1 already done, 0 computed, 0 failed" in out
     assert "2 runs not started: they would not have ended within --deadline-hours" in out
