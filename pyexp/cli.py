@@ -1664,14 +1664,17 @@ def main(argv=None) -> int:
 
 
 def _stdout_closed() -> bool:
-    """Whether stdout's reader has gone (a flush meets the broken pipe)."""
+    """Whether stdout is a pipe whose reader has gone: poll says POLLERR on its write end (a
+    flush cannot tell: the failed write may have left nothing to flush). Where poll cannot
+    tell (no poll, no file descriptor), stdout is taken to be the pipe: the common case."""
+    import select
+
     try:
-        sys.stdout.flush()
-    except BrokenPipeError:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):
         return True
-    except (OSError, ValueError):
-        return False
-    return False
 
 
 if __name__ == "__main__":
