@@ -100,14 +100,19 @@ def test_resolution_figure_needs_one_condition(tmp_path, capsys):
     _non_blank(out)
 
 
-def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch, capsys):
+def _small_run(tmp_path, monkeypatch, snapshots):
+    """A 300-particle run to 200 s with ``snapshots`` snapshots: (its config, its result)."""
     from pyexp import config as cfg, simulation
 
     monkeypatch.setenv("PYEXP_CACHE", str(tmp_path / "cache"))
     conf = cfg.from_dict({"impact": {"n_total": 300, "seed": 1},
-                          "output": {"t_end": 200.0, "snapshots": 3, "chunk_steps": 50}})
+                          "output": {"t_end": 200.0, "snapshots": snapshots, "chunk_steps": 50}})
+    return conf, simulation.run(conf, tmp_path / "ws", progress=False)
+
+
+def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch, capsys):
+    conf, result = _small_run(tmp_path, monkeypatch, 3)
     ws = tmp_path / "ws"
-    result = simulation.run(conf, ws, progress=False)
     for kind, colour in (("snapshot", "body"), ("snapshot", "density"), ("sequence", "damage")):
         out = tmp_path / f"{kind}-{colour}.png"
         assert cli.main(["plot", kind, "--run", result.run_id[:6], "--color", colour,
@@ -149,13 +154,8 @@ def test_snapshot_and_sequence_figures_of_a_run(tmp_path, monkeypatch, capsys):
 
 
 def test_index_is_the_snapshot_number_and_a_bad_snapshot_is_named(tmp_path, monkeypatch, capsys):
-    from pyexp import config as cfg, simulation
-
-    monkeypatch.setenv("PYEXP_CACHE", str(tmp_path / "cache"))
-    conf = cfg.from_dict({"impact": {"n_total": 300, "seed": 1},
-                          "output": {"t_end": 200.0, "snapshots": 4, "chunk_steps": 50}})
+    _, result = _small_run(tmp_path, monkeypatch, 4)
     ws = tmp_path / "ws"
-    result = simulation.run(conf, ws, progress=False)
     snap = result.run_dir / "snapshots"
     (snap / "snap_0001.hdf5").unlink()                  # numbers 0, 2, 3 are left
     shutil.copy(snap / "snap_0000.hdf5", snap / "snap_final.hdf5")   # a stray name: not numbered
