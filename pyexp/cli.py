@@ -1075,11 +1075,7 @@ def _add_atlas(sub) -> None:
     p.add_argument("--json", help="write the per-point table here (.json)")
     p.add_argument("--markdown", help="write the per-point table here (.md)")
     p.add_argument("--figures", help="write the atlas figures into this folder")
-    p.add_argument("--deadline-hours", dest="deadline_hours", type=float,
-                   help="run: start no run that would not end within this many hours from now, "
-                        "at 1.5 times its cost estimated from the finished runs (e.g. the time "
-                        "left before the machine goes, so that few runs are left half done; "
-                        "while nothing has finished, runs start until the deadline itself)")
+    _add_deadline(p, "run: ")
     p.add_argument("--records", help="run: save each finished run's record into this folder "
                                      "as it finishes (`pyexp catalog archive`; commit it, so "
                                      "that the runs outlive the workspace)")
@@ -1506,11 +1502,7 @@ def _add_sweep(sub) -> None:
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (engine dask)")
     p.add_argument("--workspace", help="workspace (default $PYEXP_WORKSPACE or ./runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--deadline-hours", dest="deadline_hours", type=float,
-                   help="start no run that would not end within this many hours from now, at "
-                        "1.5 times its cost estimated from the workspace's done runs (e.g. the "
-                        "time left of a batch job; while none is done, runs start until the "
-                        "deadline itself)")
+    _add_deadline(p, "")
     p.add_argument("--records", help="save each finished run's record into this folder as it "
                                      "finishes (`pyexp catalog archive`)")
     p.add_argument("--recompute-stale", dest="recompute_stale", action="store_true",
@@ -1614,6 +1606,18 @@ def _add_bench(sub) -> None:
                         "in --pairs pairs of processes at one --n and --threads (default 1e5, 2): "
                         "the ratio of their rates with its spread")
     p.set_defaults(func=cmd_bench)
+
+
+def _add_deadline(p, prefix: str) -> None:
+    """--deadline-hours of `pyexp sweep` and `pyexp atlas run`: one rule (sweep.deadline_costs;
+    the factor is sweep.DEADLINE_COST_FACTOR, spelled out here so that --help imports nothing,
+    and tests/test_cli_outputs.py checks they agree)."""
+    p.add_argument("--deadline-hours", dest="deadline_hours", type=float,
+                   help=prefix + "start no run that would not end within this many hours from "
+                        "now, at 1.5 times its cost estimated from the workspace's done runs "
+                        "(e.g. the time left of a batch job or a session, so that few runs are "
+                        "left half done; while none is done, runs start until the deadline "
+                        "itself)")
 
 
 class _Version(argparse.Action):
