@@ -388,6 +388,12 @@ def run(base: cfg.RunConfig, workspace, v_imps=STUDY_V_IMPS, thetas=STUDY_THETAS
     for n in tuple(ladder)[:2]:
         if max_n is not None and n > max_n:
             raise cfg.ConfigError(f"max_n = {max_n} is below the ladder's second rung {n}")
+    from .catalogue import Catalogue  # noqa: PLC0415
+
+    # opened once as a writer, as `pyexp run` and `sweep` open it: a catalogue emptied or
+    # deleted beside the workspace's runs is then indexed again, rather than refused by the
+    # read-only reads below (or read as "no runs", which would sweep every point again)
+    Catalogue(ws / "catalog.sqlite").close()
     given_up: dict = {}
     later: set = set()
     tried: set = set()

@@ -146,6 +146,24 @@ def test_run_refines_only_where_the_class_moves_or_is_near(tmp_path, fake_sweep)
     assert fake_sweep == []
 
 
+def test_run_indexes_an_emptied_catalogue_beside_the_runs_as_run_and_sweep_do(tmp_path, fake_sweep,
+                                                                             capsys):
+    # before: the read-only first read refused the empty file (exit 2, "catalog rebuild")
+    ws = tmp_path / "ws"
+    for k in range(3):
+        (ws / f"{k:016x}").mkdir(parents=True)
+        (ws / f"{k:016x}" / "run.json").write_text(json.dumps({"run_id": f"{k:016x}", "status": "done"}))
+    (ws / "catalog.sqlite").write_bytes(b"")
+    atlas.run(cfg.RunConfig(), ws, v_imps=(100.0,), thetas=(15.0,), budget_s=0.0, progress=False)
+    assert "had no runs table: made again from the 3 run directories" in capsys.readouterr().err
+    assert fake_sweep == [[(100.0, 15.0, 2000), (100.0, 15.0, 4000)]]
+    cat = Catalogue(ws / "catalog.sqlite", readonly=True)
+    try:
+        assert len(cat.runs()) == 3 + 2
+    finally:
+        cat.close()
+
+
 def test_budget_stops_refinement_and_says_so(tmp_path, fake_sweep):
     points = atlas.run(cfg.RunConfig(), tmp_path, v_imps=(100.0,), thetas=(15.0,), budget_s=0.0,
                        progress=False)
