@@ -5,6 +5,7 @@ records (make_atlas.sh, step restore) has the runs behind every number of the at
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -44,7 +45,9 @@ def test_every_class_of_the_atlas_table_is_that_of_its_recorded_run():
             final = _final_outcome(archive.read_record(recorded[rid]))
             assert final.get("shape_class") == row[f"class_{n}"], where
             for key in ("m_lr_ratio", "b_a", "c_a"):     # empty: none (a super-catastrophic
-                table = row[f"{key}_{n}"]                  # remnant has no axes)
-                assert (float(table) if table else None) == final.get(key), f"{where}: {key}"
+                table = row[f"{key}_{n}"]                  # remnant below MIN_MASS_FOR_AXES
+                value = final.get(key)                     # has none: NaN in outcomes.json)
+                value = None if value is None or math.isnan(value) else value
+                assert (float(table) if table else None) == value, f"{where}: {key}"
             checked += 1
     assert checked > 0
