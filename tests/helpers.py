@@ -26,6 +26,20 @@ def small_catalogue(ws):
     cat.close()
 
 
+def runs_beside_an_empty_catalogue(ws, count=3):
+    """``count`` finished run directories (ids 0000000000000000, ...) in ``ws`` beside a
+    catalogue file cut to 0 bytes (a `touch`, a copy cut short), which SQLite takes for a new
+    database: the state in which a writer must index the runs again. Returns ``ws``."""
+    import json
+
+    for k in range(count):
+        run_dir = ws / f"{k:016x}"
+        run_dir.mkdir(parents=True)
+        (run_dir / "run.json").write_text(json.dumps({"run_id": run_dir.name, "status": "done"}))
+    (ws / "catalog.sqlite").write_bytes(b"")
+    return ws
+
+
 def saved_reference(npz_name: str, maker_name: str):
     """A bit-for-bit reference of tests/data: (the build that made it, its arrays, the maker
     module that evaluates the same thing with the build that imports it)."""

@@ -16,6 +16,7 @@ from pyexp import sweep as sweep_mod
 from pyexp.catalogue import Catalogue
 from pyexp.remnants import classify
 
+from helpers import runs_beside_an_empty_catalogue
 from test_simulation import tiny
 
 
@@ -149,11 +150,7 @@ def test_run_refines_only_where_the_class_moves_or_is_near(tmp_path, fake_sweep)
 def test_run_indexes_an_emptied_catalogue_beside_the_runs_as_run_and_sweep_do(tmp_path, fake_sweep,
                                                                              capsys):
     # before: the read-only first read refused the empty file (exit 2, "catalog rebuild")
-    ws = tmp_path / "ws"
-    for k in range(3):
-        (ws / f"{k:016x}").mkdir(parents=True)
-        (ws / f"{k:016x}" / "run.json").write_text(json.dumps({"run_id": f"{k:016x}", "status": "done"}))
-    (ws / "catalog.sqlite").write_bytes(b"")
+    ws = runs_beside_an_empty_catalogue(tmp_path / "ws")
     atlas.run(cfg.RunConfig(), ws, v_imps=(100.0,), thetas=(15.0,), budget_s=0.0, progress=False)
     assert "had no runs table: made again from the 3 run directories" in capsys.readouterr().err
     assert fake_sweep == [[(100.0, 15.0, 2000), (100.0, 15.0, 4000)]]

@@ -15,7 +15,7 @@ from pyexp import catalogue
 from pyexp.catalogue import Catalogue
 from pyexp.rundir import RunDirectory
 
-from helpers import small_catalogue
+from helpers import runs_beside_an_empty_catalogue, small_catalogue
 
 
 # -- 1. a damaged catalogue ------------------------------------------------------------------------
@@ -251,22 +251,10 @@ def test_rebuild_at_interrupts_the_dead_runs_it_finds(tmp_path):
     assert json.loads(rd.record_path.read_text())["status"] == "interrupted"
 
 
-def _three_runs_beside_an_empty_catalogue(tmp_path):
-    import json
-
-    ws = tmp_path / "ws"
-    for k in range(3):
-        run_dir = ws / f"{k:016x}"
-        run_dir.mkdir(parents=True)
-        (run_dir / "run.json").write_text(json.dumps({"run_id": run_dir.name, "status": "done"}))
-    (ws / "catalog.sqlite").write_bytes(b"")
-    return ws
-
-
 def test_a_writer_on_an_empty_catalogue_file_indexes_the_runs_beside_it(tmp_path, capsys):
     # before: SQLite took the empty file for a new database, and the workspace's runs vanished
     # from every listing until a `catalog rebuild`
-    ws = _three_runs_beside_an_empty_catalogue(tmp_path)
+    ws = runs_beside_an_empty_catalogue(tmp_path / "ws")
     cat = Catalogue(ws / "catalog.sqlite")
     try:
         assert sorted(r["run_id"] for r in cat.runs()) == [f"{k:016x}" for k in range(3)]
@@ -297,7 +285,7 @@ def test_several_writers_opening_an_empty_catalogue_at_once_index_it_once(tmp_pa
     import subprocess
     import sys
 
-    ws = _three_runs_beside_an_empty_catalogue(tmp_path)
+    ws = runs_beside_an_empty_catalogue(tmp_path / "ws")
     code = ("import sys; from pyexp.catalogue import Catalogue; "
             "Catalogue(sys.argv[1]).close()")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(ws / "catalog.sqlite")],
