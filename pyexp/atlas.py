@@ -25,7 +25,10 @@ no refinement run starts, and the points that wanted one say so; a refinement ru
 started is finished, so that a call interrupted and resumed does what one unbroken call does.
 Before it is spent, a round starts only as many new refinement runs as the rest of the budget
 pays for at the runs' estimated cost (``run_costs``), after the started runs' estimated rest, so
-the budget is overrun by at most about one run's estimate, not a round's. A failed run has
+the budget is overrun by at most about one run's estimate, not a round's. Within a rung, the new
+runs start with the points whose class changed (rule 1), then those that cannot be judged
+(rule 6), then those near a threshold (rule 4), each by (v_imp, theta_imp): a budget that runs
+out within a rung leaves unrefined the points most likely to hold their class. A failed run has
 ended: trying it again is a new start, which the budget must pay for.
 
 A point is "near" a threshold when moving M_lr / M_target by up to MASS_MARGIN, or b/a or c/a by
@@ -128,6 +131,9 @@ class PointStatus:
     near: list = field(default_factory=list)
     failed: dict = field(default_factory=dict)   # {N: why} of the runs that failed at a rung it wants
     budget_stopped_n: int | None = None          # the rung it wanted when the budget ran out
+    #: which points a refinement rung runs first (lowest first; see ``judge``), so that a
+    #: budget that runs out within a rung has refined the points known not to be converged
+    refinement_rank: int = 2
 
     @property
     def finest_n(self) -> int | None:
@@ -163,6 +169,9 @@ def judge(point: PointStatus, ladder=LADDER, max_n: int | None = None) -> PointS
     point.near = near_thresholds(o.get("m_lr_ratio"), o.get("b_a"), o.get("c_a"),
                                  o.get("merger_mass", 2.0))
     unjudged = _unjudgeable(c_fine, o)
+    # refined first: a class that changed (known not converged), then one that cannot be
+    # judged, then one that holds but lies near a threshold (it may well hold further)
+    point.refinement_rank = 0 if c_coarse != c_fine else 1 if unjudged else 2
     if c_coarse != c_fine:
         why = f"class changed from {c_coarse} at N = {coarse} to {c_fine} at N = {fine}"
     elif unjudged:
@@ -345,9 +354,13 @@ def _round(base, points, rows, ws, ladder, budget_s, given_up, later=frozenset()
             elif _started(rid, rows, ws):
                 (held if rid in later else started).append(conf)
             elif rid not in later:
-                new.append(conf)
+                new.append((p.refinement_rank, conf))
     order = (lambda c: (c.impact.n_total, c.impact.v_imp, c.impact.theta_imp))
-    new.sort(key=order)
+    # a rung's new runs by the rank of their points (``PointStatus.refinement_rank``), then
+    # by (v_imp, theta_imp): the budget goes to the points whose class changed first
+    new = [conf for _, conf in sorted(new, key=lambda rc: (rc[1].impact.n_total, rc[0],
+                                                            rc[1].impact.v_imp,
+                                                            rc[1].impact.theta_imp))]
     if budget_s is not None and new:
         # the started runs will spend about the rest of their estimated cost too
         costs = run_costs(points, ladder)

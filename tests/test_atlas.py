@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 
 import numpy as np
 import pytest
@@ -389,6 +390,32 @@ def test_a_round_starts_only_the_refinement_runs_the_budget_pays_for(tmp_path, m
     assert sorted(r["budget_stopped_n"] or 0 for r in table) == [0, 0, 8000, 8000]
     costs = atlas.run_costs(points)
     assert costs[8000] == 100.0 and costs[16000] == pytest.approx(100.0 * 2 ** (4 / 3))
+
+
+def _ranked(v, theta, n):
+    """(200, 30) changes class from 2000 to 4000 (bilobed -> elongated), (100, 30) has no axes
+    (unclassified: cannot be judged), (100, 15) holds as elongated with b/a within the margin of
+    0.7, and (200, 15) holds far from every threshold."""
+    m, b = {(200.0, 30.0): (1.97 if n == 2000 else 1.90, 0.3), (100.0, 30.0): (1.5, math.nan),
+            (100.0, 15.0): (1.5, 0.68)}.get((v, theta), (1.5, 0.3))
+    return {"m_lr_ratio": m, "b_a": b, "c_a": 0.2, "shape_class": classify(m, b, 0.2), "t": 1e5}
+
+
+def test_a_rung_refines_first_the_points_whose_class_changed_then_unjudged_then_near(
+        tmp_path, monkeypatch):
+    grid = dict(v_imps=(100.0, 200.0), thetas=(15.0, 30.0), progress=False)
+    calls = _scripted_sweep(monkeypatch, _ranked)
+    atlas.run(cfg.RunConfig(), tmp_path / "unbudgeted", **grid)
+    # (v, theta) order would be (100, 15), (100, 30), (200, 30)
+    assert calls[1] == [(200.0, 30.0, 8000), (100.0, 30.0, 8000), (100.0, 15.0, 8000)]
+    # a budget that pays for one run of the rung spends it on the point whose class changed
+    calls.clear()
+    points = atlas.run(cfg.RunConfig(), tmp_path / "budgeted", budget_s=1.0, **grid)
+    assert calls[1] == [(200.0, 30.0, 8000)] and len(calls) == 2
+    by = {(p.v_imp, p.theta_imp): p for p in points}
+    assert 8000 in by[200.0, 30.0].classes and by[200.0, 30.0].converged
+    assert [by[k].refinement_rank for k in ((100.0, 30.0), (100.0, 15.0))] == [1, 2]
+    assert all("budget of" in by[k].reason for k in ((100.0, 30.0), (100.0, 15.0)))
 
 
 def test_a_started_refinement_run_counts_against_the_budget_and_is_finished(tmp_path, monkeypatch):
