@@ -151,6 +151,19 @@ def test_conservation_summary_states_the_budget_and_whether_the_drift_moved_the_
     assert ("In the 2 of them that finished, from the outcome nearest 2e+04 s (at "
             "1.9e+04-2.1e+04 s) to the last, b/a moved by at most 0.014 and c/a by at most "
             "0.012; 1 changed class (100 m/s, 15 deg, N = 2000: bilobed -> spherical).") in text
+    # a remnant that re-merged after 2e4 s moved by reaccumulation: named apart, not compared
+    regrown = {"f": [{"t": 2e4, "b_a": 0.46, "c_a": 0.31, "shape_class": "elongated",
+                      "m_lr_ratio": 1.03},
+                     {"t": 1e5, "b_a": 0.77, "c_a": 0.40, "shape_class": "flat",
+                      "m_lr_ratio": 1.98}], **outcomes}
+    text = readme_tables.conservation_summary(rows + [row("f", 20, 0.4)],
+                                              lambda rid: regrown.get(rid, []))
+    assert ("In the 2 of them that finished, from the outcome nearest 2e+04 s (at "
+            "1.9e+04-2.1e+04 s) to the last, b/a moved by at most 0.014") in text
+    assert ("- Not compared, because the largest remnant's mass moved by more than 0.02 of "
+            "M_target after that outcome (reaccumulation, not the drift): 100 m/s, 20 deg, "
+            "N = 2000, M_lr/M_target 1.030 at 2e+04 s, 1.980 at the end (b/a moved by 0.310, "
+            "c/a by 0.090).") in text
     quiet = readme_tables.conservation_summary([row("c", 45, 0.05)], lambda rid: [])
     assert "Over the 1 run of the workspace (1 finished)" in quiet
     assert "No run's angular momentum drifted by more than 10 % of its own." in quiet

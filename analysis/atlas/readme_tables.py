@@ -214,7 +214,10 @@ def conservation_summary(rows, outcomes_of) -> str:
     and angular momentum, the runs whose angular momentum drifted by more than
     SPIN_DRIFT_LIMIT of their own, and, for those that finished, how far b/a, c/a and the
     class moved from the outcome nearest SETTLED_T to their last (``outcomes_of(run_id)``:
-    the run's outcome rows, ``t``, ``b_a``, ``c_a``, ``shape_class``, in time order)."""
+    the run's outcome rows, ``t``, ``b_a``, ``c_a``, ``shape_class``, ``m_lr_ratio``, in time
+    order). A run whose M_lr/M_target moved by more than atlas.MASS_MARGIN over that span is
+    named apart, not compared: its bodies separated or re-merged, which moves the shape whatever
+    the drift did."""
     def values(key):
         return [(abs(v), r) for r in rows if (v := _num(r.get(key))) is not None]
 
@@ -250,7 +253,7 @@ def conservation_summary(rows, outcomes_of) -> str:
     lines.append(f"- {len(drifting)} run{'s' if len(drifting) > 1 else ''} drifted by more than "
                  f"{100 * SPIN_DRIFT_LIMIT:.0f} % of {'their' if len(drifting) > 1 else 'its'} own |L|, "
                  f"{'all ' if len(drifting) > 1 else ''}at theta_imp = {span} deg.")
-    moves, changed, compared, times = [], [], 0, []
+    moves, changed, compared, times, regrown = [], [], 0, [], []
     for r in drifting:
         if r.get("status") != "done":
             continue
@@ -261,6 +264,16 @@ def conservation_summary(rows, outcomes_of) -> str:
         settled = min(outcomes, key=lambda o: abs(o["t"] - SETTLED_T))
         last = outcomes[-1]
         if last["t"] <= settled["t"]:
+            continue
+        mass_then, mass_last = _num(settled.get("m_lr_ratio")), _num(last.get("m_lr_ratio"))
+        if (mass_then is not None and mass_last is not None
+                and abs(mass_last - mass_then) > atlas.MASS_MARGIN):
+            # the largest remnant gained or lost a body after SETTLED_T: its shape then moves
+            # by reaccumulation, which says nothing about the drift
+            regrown.append(f"{_where(r)}, M_lr/M_target {mass_then:.3f} at "
+                           f"{settled['t']:.3g} s, {mass_last:.3f} at the end (b/a moved by "
+                           f"{abs(last['b_a'] - settled['b_a']):.3f}, c/a by "
+                           f"{abs(last['c_a'] - settled['c_a']):.3f})")
             continue
         compared += 1
         times.append(settled["t"])
@@ -274,6 +287,10 @@ def conservation_summary(rows, outcomes_of) -> str:
                      f"{max(m[0] for m in moves):.3f} and c/a by at most {max(m[1] for m in moves):.3f}; "
                      + (f"{len(changed)} changed class ({'; '.join(changed)})." if changed
                         else "no class changed."))
+    if regrown:
+        lines.append(f"- Not compared, because the largest remnant's mass moved by more than "
+                     f"{atlas.MASS_MARGIN} of M_target after that outcome (reaccumulation, not "
+                     f"the drift): {'; '.join(regrown)}.")
     return "\n".join(lines) + "\n"
 
 
@@ -338,7 +355,8 @@ def main(argv=None) -> int:
     cat = Catalogue(db, readonly=True)
     try:
         runs = cat.final_table()
-        outcome_rows = cat.query("SELECT run_id, t, b_a, c_a, shape_class FROM outcomes ORDER BY t")
+        outcome_rows = cat.query("SELECT run_id, t, b_a, c_a, shape_class, m_lr_ratio FROM outcomes "
+                                 "ORDER BY t")
     finally:
         cat.close()
     by_run = {}
