@@ -163,7 +163,7 @@ def test_conservation_summary_states_the_budget_and_whether_the_drift_moved_the_
     assert ("- Not compared, because the largest remnant's mass moved by more than 0.02 of "
             "M_target after that outcome (reaccumulation, not the drift): 100 m/s, 20 deg, "
             "N = 2000, M_lr/M_target 1.030 at 2e+04 s, 1.980 at the end (b/a moved by 0.310, "
-            "c/a by 0.090).") in text
+            "c/a by 0.090; elongated -> flat).") in text
     quiet = readme_tables.conservation_summary([row("c", 45, 0.05)], lambda rid: [])
     assert "Over the 1 run of the workspace (1 finished)" in quiet
     assert "No run's angular momentum drifted by more than 10 % of its own." in quiet

@@ -273,7 +273,8 @@ def conservation_summary(rows, outcomes_of) -> str:
             regrown.append(f"{_where(r)}, M_lr/M_target {mass_then:.3f} at "
                            f"{settled['t']:.3g} s, {mass_last:.3f} at the end (b/a moved by "
                            f"{abs(last['b_a'] - settled['b_a']):.3f}, c/a by "
-                           f"{abs(last['c_a'] - settled['c_a']):.3f})")
+                           f"{abs(last['c_a'] - settled['c_a']):.3f}; "
+                           f"{settled['shape_class']} -> {last['shape_class']})")
             continue
         compared += 1
         times.append(settled["t"])
