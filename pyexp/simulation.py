@@ -796,11 +796,21 @@ def _advance(job: _Run, progress: bool, max_wall_seconds) -> _Stop | None:
 
 def run_timing(run) -> dict:
     """A run's t_acc (s) and time of contact (s, from the start, on the point-mass orbit of
-    its actual bodies), as its checks of the schemes used them, from its checkpoint. For
-    ``early_stop.replay``. ``run``: a run directory, or a run id in the default workspace."""
+    its actual bodies), as its checks of the schemes used them, from its checkpoint; for a run
+    without one (restored from its record, ``pyexp catalog restore``), from its config, on the
+    orbit of the nominal bodies, as ``analyse`` takes it (the actual masses are the nominal ones
+    to rounding, far inside the schedule's time tolerance). For ``early_stop.replay``. ``run``: a
+    run directory, or a run id in the default workspace."""
     rd = RunDirectory(Path(run) if (Path(run) / "run.json").exists() else find_run_dir(str(run)))
     if not rd.checkpoint_path.exists():
-        raise FileNotFoundError(f"run {rd.run_id} has no checkpoint ({rd.checkpoint_path})")
+        from .config import _SECTIONS, from_dict  # noqa: PLC0415
+
+        config = from_dict({k: v for k, v in rd.read_config().items() if k in _SECTIONS})
+        derived = pair_derived(config)
+        t_contact = ic.impact_geometry(config.impact.v_imp, config.impact.theta_imp,
+                                       0.5 * (derived["radius_m"] + derived["radius_impactor_m"]),
+                                       derived["m_total_kg"]).time_to_contact or 0.0
+        return {"t_acc_s": float(derived["t_acc_s"]), "t_contact_s": float(t_contact)}
     info = snapshots.read_checkpoint(rd.checkpoint_path).info
     impact = info.get("impact", {})
     return {"t_acc_s": float(impact["t_acc_s"]),

@@ -252,6 +252,13 @@ def test_replay_of_a_run_that_never_stopped_finds_where_the_stop_would_have_been
     finer = cfg.apply_overrides(tiny(**stopping), {"early_stop.check_every_t_acc": 0.03}).early_stop
     with pytest.raises(ValueError, match="were not measured at the check"):
         early_stop.replay(full.outcomes, finer, info["t_acc_s"], info["t_contact_s"])
+    # a run restored from its record has no checkpoint: its config gives the same timing
+    (full.run_dir / "checkpoint.hdf5").unlink()
+    restored = simulation.run_timing(full.run_dir)
+    assert restored["t_acc_s"] == pytest.approx(info["t_acc_s"], rel=1e-12)
+    assert restored["t_contact_s"] == pytest.approx(info["t_contact_s"], rel=1e-12)
+    assert early_stop.replay(full.outcomes, es, restored["t_acc_s"],
+                             restored["t_contact_s"])[0] == pytest.approx(t_stop, rel=1e-12)
 
 
 def test_flat_fraction_counts_only_remnants_with_a_shape():
