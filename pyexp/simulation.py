@@ -794,6 +794,22 @@ def _advance(job: _Run, progress: bool, max_wall_seconds) -> _Stop | None:
     return None
 
 
+def _run_config(rd):
+    """The config a run directory's ``config.json`` holds (its sections, without the resolved
+    extras written beside them)."""
+    from .config import _SECTIONS, from_dict  # noqa: PLC0415
+
+    return from_dict({k: v for k, v in rd.read_config().items() if k in _SECTIONS})
+
+
+def _nominal_time_to_contact(config, derived) -> float:
+    """Time (s) from the start to contact on the point-mass orbit of the nominal bodies (0 if
+    they start in contact)."""
+    return ic.impact_geometry(config.impact.v_imp, config.impact.theta_imp,
+                              0.5 * (derived["radius_m"] + derived["radius_impactor_m"]),
+                              derived["m_total_kg"]).time_to_contact or 0.0
+
+
 def run_timing(run) -> dict:
     """A run's t_acc (s) and time of contact (s, from the start, on the point-mass orbit of
     its actual bodies), as its checks of the schemes used them, from its checkpoint; for a run
@@ -803,14 +819,10 @@ def run_timing(run) -> dict:
     run directory, or a run id in the default workspace."""
     rd = RunDirectory(Path(run) if (Path(run) / "run.json").exists() else find_run_dir(str(run)))
     if not rd.checkpoint_path.exists():
-        from .config import _SECTIONS, from_dict  # noqa: PLC0415
-
-        config = from_dict({k: v for k, v in rd.read_config().items() if k in _SECTIONS})
+        config = _run_config(rd)
         derived = pair_derived(config)
-        t_contact = ic.impact_geometry(config.impact.v_imp, config.impact.theta_imp,
-                                       0.5 * (derived["radius_m"] + derived["radius_impactor_m"]),
-                                       derived["m_total_kg"]).time_to_contact or 0.0
-        return {"t_acc_s": float(derived["t_acc_s"]), "t_contact_s": float(t_contact)}
+        return {"t_acc_s": float(derived["t_acc_s"]),
+                "t_contact_s": float(_nominal_time_to_contact(config, derived))}
     info = snapshots.read_checkpoint(rd.checkpoint_path).info
     impact = info.get("impact", {})
     return {"t_acc_s": float(impact["t_acc_s"]),
@@ -823,15 +835,12 @@ def analyse(run, workspace=None, catalogue: bool = True) -> list:
     ever dropped); writes the merged list to ``outcomes.json`` and the catalogue, and returns
     it, in time order."""
     rd = RunDirectory(find_run_dir(run, workspace))
-    from .config import _SECTIONS, from_dict  # noqa: PLC0415
     from .schedule import at  # noqa: PLC0415
 
-    config = from_dict({k: v for k, v in rd.read_config().items() if k in _SECTIONS})
+    config = _run_config(rd)
     derived = pair_derived(config)
     m_target = derived["m_target_kg"]
-    t_contact = ic.impact_geometry(config.impact.v_imp, config.impact.theta_imp,
-                                   0.5 * (derived["radius_m"] + derived["radius_impactor_m"]),
-                                   derived["m_total_kg"]).time_to_contact or 0.0
+    t_contact = _nominal_time_to_contact(config, derived)
     measured = rd.read_outcomes()
     merged = list(measured)
     for path in rd.snapshots():
