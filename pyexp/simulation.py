@@ -274,8 +274,7 @@ def validate(config: RunConfig) -> None:
                           f"{have / 2**30:.1f} GiB this machine has available")
     derived = pair_derived(config)
     try:
-        ic.impact_geometry(imp.v_imp, imp.theta_imp, 0.5 * (derived["radius_m"]
-                           + derived["radius_impactor_m"]), derived["m_total_kg"])
+        _nominal_time_to_contact(config, derived)
     except ValueError as exc:
         raise ConfigError(f"impact: {exc}") from exc
     except ArithmeticError as exc:            # e.g. v_imp = 1e200: the orbit overflows
@@ -803,8 +802,10 @@ def _run_config(rd):
 
 
 def _nominal_time_to_contact(config, derived) -> float:
-    """Time (s) from the start to contact on the point-mass orbit of the nominal bodies (0 if
-    they start in contact)."""
+    """Time (s) from the start (``ic.START_DISTANCE_RADII``) to contact (centre distance
+    R_t + R_i, ``ic.CONTACT_DISTANCE_RADII``) on the point-mass orbit of the nominal bodies
+    (``ic.impact_geometry``); 0 if they start in contact. Raises ValueError where no such orbit
+    reaches the start distance."""
     return ic.impact_geometry(config.impact.v_imp, config.impact.theta_imp,
                               0.5 * (derived["radius_m"] + derived["radius_impactor_m"]),
                               derived["m_total_kg"]).time_to_contact or 0.0
