@@ -1133,11 +1133,17 @@ def _whole_number(text: str) -> int:
 
 def _check_population_args(args) -> None:
     """Every numeric flag of `velocities` and `odds`, before any compute (ValueError naming it)."""
+    from . import velocities  # noqa: PLC0415
+
     def finite(x):
         return x is not None and math.isfinite(x)
 
     if args.nodes < 2:
         raise ValueError(f"--nodes {args.nodes}: the Gauss-Legendre rule needs at least 2 points")
+    if args.nodes > velocities.MAX_GAUSS_NODES:
+        raise ValueError(f"--nodes {args.nodes}: at most {velocities.MAX_GAUSS_NODES} points (the "
+                         f"default {velocities.GAUSS_NODES} has converged to 1e-4; the cost per "
+                         "pair grows as the square of the points)")
     if args.max_pairs < 1:
         raise ValueError(f"--max-pairs {args.max_pairs} must be >= 1")
     if args.n_orbits < 2:
@@ -1343,7 +1349,8 @@ def _add_population_args(p, synthetic_help: str) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (populations, pair draws)")
     p.add_argument("--max-pairs", dest="max_pairs", type=_whole_number, default=1_000_000,
                    help="pairs drawn at random where there are more (default 1e6)")
-    p.add_argument("--nodes", type=int, default=32, help="Gauss-Legendre points per dimension")
+    p.add_argument("--nodes", type=int, default=32,
+                   help="Gauss-Legendre points per dimension (default 32, at most 1024)")
     p.add_argument("--v-esc", dest="v_esc", type=float,
                    help="mutual escape speed of the colliding bodies (m/s; default the atlas's "
                         "two 50 km basalt bodies, 61 m/s)")

@@ -44,6 +44,10 @@ DEFAULT_A_RANGE_AU = (2.06, 3.28)
 #: Gauss-Legendre points per dimension of the pair integral: P_i and the mean speed of the
 #: test pairs change by < 1e-4 from 32 to 64 points (tests/test_velocities.py)
 GAUSS_NODES = 32
+#: the most points allowed: the cost per pair grows as the square of the points, so 1024 is
+#: ~1000 times the default's (which has converged to 1e-4), and the Fortran kernel keeps its
+#: node arrays on the stack, where millions of points would overflow it
+MAX_GAUSS_NODES = 1024
 #: the speed histogram: N_BINS bins of 5 m/s up to U_MAX (m/s), fine against the 25 m/s cells
 #: of the atlas; main-belt speeds beyond 20 km/s are rare (their share is reported, ``above``)
 U_MAX = 2.0e4
@@ -199,8 +203,9 @@ def pair_speeds(a, e, inc, k1, k2, n_nodes: int = GAUSS_NODES, u_max: float = U_
         j = int(np.flatnonzero(both_flat)[0])
         raise ValueError(f"pair {j} (orbits {k1[j]}, {k2[j]}): both inclinations are 0 (or pi), so "
                          "the orbits are coplanar and the collision probability of the model is infinite")
-    if not (int(n_nodes) == n_nodes and n_nodes >= 2):
-        raise ValueError(f"n_nodes = {n_nodes!r} Gauss-Legendre points must be an integer >= 2")
+    if not (int(n_nodes) == n_nodes and 2 <= n_nodes <= MAX_GAUSS_NODES):
+        raise ValueError(f"n_nodes = {n_nodes!r} Gauss-Legendre points must be an integer from 2 "
+                         f"to {MAX_GAUSS_NODES} (velocities.MAX_GAUSS_NODES)")
     api = kernels()
     p_i = np.empty(k1.size)
     u_mean = np.empty(k1.size)

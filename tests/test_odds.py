@@ -166,6 +166,7 @@ def test_velocities_and_odds_commands(tmp_path, capsys):
                          (["odds", "--atlas", str(tmp_path / "none.csv")], "no atlas table"),
                          (["velocities", *syn, "--nodes", "1"], "--nodes 1"),
                          (["odds", "--nodes", "0"], "--nodes 0"),
+                         (["velocities", *syn, "--nodes", "3000000000"], "--nodes 3000000000"),
                          (["odds", "--v-esc", "-1"], "--v-esc -1"),
                          (["velocities", *syn, "--v-esc", "nan"], "--v-esc nan"),
                          (["velocities", *syn, "--albedo", "-1"], "--albedo -1"),

@@ -161,5 +161,6 @@ def test_degenerate_pairs_are_counted():
     e = np.array([0.0, 0.0, 0.1])
     inc = np.array([0.1, 0.2, 0.3])
     assert vel.degenerate_pairs(a, e, inc, np.array([0, 0, 1]), np.array([1, 2, 2])) == 1
-    with pytest.raises(ValueError, match="n_nodes"):
-        vel.pair_speeds(a, e, inc, [0], [2], n_nodes=1)
+    for bad in (1, vel.MAX_GAUSS_NODES + 1):
+        with pytest.raises(ValueError, match="n_nodes"):
+            vel.pair_speeds(a, e, inc, [0], [2], n_nodes=bad)
