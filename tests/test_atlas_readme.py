@@ -124,6 +124,59 @@ def test_early_stop_summary_counts_passes_savings_and_worst_misses():
     assert "No run" in readme_tables.early_stop_summary([])
 
 
+def _atlas_row(v, theta, converged="False", next_n="", **by_n):
+    """An atlas.csv row; by_n: n=(class, m_lr_ratio, b_a, c_a, hit_and_run)."""
+    row = {"v_imp": str(v), "theta_imp": str(theta), "converged": converged, "next_n": next_n,
+           "budget_stopped_n": ""}
+    for n in (2000, 4000, 8000, 16000):
+        cls, m, b, c, hit = by_n.get(f"n{n}", ("", "", "", "", ""))
+        row.update({f"class_{n}": cls, f"m_lr_ratio_{n}": str(m), f"b_a_{n}": str(b),
+                    f"c_a_{n}": str(c), f"hit_and_run_{n}": str(hit)})
+    return row
+
+
+def test_refinement_summary_names_what_moved_each_refined_point():
+    rows = [
+        # never refined: left out
+        _atlas_row(50, 5, "True", n2000=("bilobed", 2.0, 0.53, 0.52, 0),
+                   n4000=("bilobed", 2.0, 0.55, 0.54, 0)),
+        # b/a and c/a cross 0.7 from 2000 to 4000, then hold at 8000
+        _atlas_row(75, 5, "True", n2000=("bilobed", 2.0, 0.673, 0.672, 0),
+                   n4000=("spherical", 2.0, 0.704, 0.701, 0),
+                   n8000=("spherical", 2.0, 0.721, 0.720, 0)),
+        # a hit-and-run at 4000 whose bodies merge at 8000; c/a 0.69988 is below 0.7
+        _atlas_row(350, 10, "False", "16000", n2000=("spherical", 0.516, 0.862, 0.743, 1),
+                   n4000=("super-catastrophic", 0.309, 0.766, 0.554, 1),
+                   n8000=("hemispherical", 0.834, 0.875, 0.69988, 0)),
+        # near a threshold at 2000 and 4000, waiting for 8000
+        _atlas_row(150, 35, "False", "8000", n2000=("hemispherical", 0.998, 0.758, 0.598, 1),
+                   n4000=("hemispherical", 0.990, 0.721, 0.581, 1)),
+    ]
+    text = readme_tables.refinement_summary(rows, ladder=(2000, 4000, 8000, 16000))
+    lines = text.splitlines()
+    assert lines[0].startswith("3 points were taken above N = 4000")
+    assert "1 converged, 1 go on to N = 16000, 1 go on to N = 8000." in lines[0]
+    assert ("moved 3 times between successive N" in lines[0]
+            and "M_lr/M_target across 0.4 (super-catastrophic) (2)" in lines[0]
+            and "the bodies merged (1)" in lines[0] and "b/a across 0.7 (1)" in lines[0]
+            and "c/a across 0.7 (2)" in lines[0])
+    table = [line for line in lines if line.startswith("| ") and line[2].isdigit()]
+    assert [line.split(" | ")[0:2] for line in table] == [["| 75", "5"], ["| 150", "35"],
+                                                          ["| 350", "10"]]      # by v, theta
+    assert table[0] == ("| 75 | 5 | 2000, 4000, 8000 | bilobed → spherical → spherical | merged → "
+                        "merged → merged | 2.000 → 2.000 → 2.000 | 0.673 → 0.704 → 0.721 | "
+                        "0.672 → 0.701 → 0.720 | 2000 → 4000: b/a across 0.7, c/a across 0.7 | "
+                        "converged |")
+    assert "| hit-and-run → hit-and-run | 0.998 → 0.990 |" in table[1]
+    assert table[1].endswith("| - | to N = 8000 |")
+    # the fourth digit shows which side of 0.7 the c/a at 8000 lies
+    assert "| 0.743 → 0.554 → 0.6999 |" in table[2]
+    assert ("4000 → 8000: the bodies merged, M_lr/M_target across 0.4 (super-catastrophic) | "
+            "to N = 16000 |") in table[2]
+    assert readme_tables.refinement_summary(rows[:1], ladder=(2000, 4000, 8000)) == \
+        "No point has needed more than N = 4000 yet.\n"
+
+
 def test_conservation_summary_states_the_budget_and_whether_the_drift_moved_the_shapes():
     def row(rid, theta, own, status="done", p=1e-4, e=0.006, l=0.007):
         return {"run_id": rid, "v_imp": "100", "theta_imp": str(theta), "n_particles": "2000",

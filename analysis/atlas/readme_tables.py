@@ -10,7 +10,8 @@ since the first atlas) is written between marker lines
 
 so that the text and the numbers cannot drift apart. Sections: ``summary`` (progress, wall
 times, classes, changes), ``points`` (the per-point table of ``pyexp atlas status
---markdown``), ``earlystop`` (the stop criteria replayed on every run done) and
+--markdown``), ``refined`` (the points refined above the second resolution: what moved them),
+``earlystop`` (the stop criteria replayed on every run done) and
 ``conservation`` (each run's conservation budget, and whether the angular-momentum drift moved
 the shapes). Run by step ``products`` of make_atlas.sh:
 
@@ -33,6 +34,9 @@ from pyexp import atlas
 from pyexp import config as cfg
 from pyexp.atlas import LADDER
 from pyexp.catalogue import Catalogue
+from pyexp.remnants import (AXIS_RATIO_THRESHOLD, BILOBED_MASS_TOLERANCE,
+                            FLAT_HEMISPHERICAL_MASS_RATIO, MERGER_MASS_RATIO,
+                            SUPER_CATASTROPHIC_MASS_RATIO)
 
 HERE = Path(__file__).resolve().parent
 #: the 1e5-particle collision of step ``full`` (the study's resolution)
@@ -163,6 +167,99 @@ def summary(atlas_rows, changes_rows, runs, ladder=LADDER, remaining=None,
                                                         reasons.most_common()) if reasons else "")
                  + " (`changes.csv`; a change at several steps counts at each).")
     return "\n".join(lines) + "\n"
+
+
+def _truthy(value) -> bool:
+    return str(value).strip().lower() in ("1", "true", "yes")
+
+
+def _moved_by(row, n_from, n_to) -> str:
+    """What took a point's class from its value at ``n_from`` to that at ``n_to``: a change in
+    whether the bodies merged, and each of Table 1's thresholds (``pyexp.remnants``) that
+    M_lr/M_target, b/a or c/a crossed between the two resolutions."""
+    causes = []
+    hit_from, hit_to = _truthy(row.get(f"hit_and_run_{n_from}")), _truthy(row.get(f"hit_and_run_{n_to}"))
+    if hit_from != hit_to:
+        causes.append("the bodies separated" if hit_to else "the bodies merged")
+    m_from, m_to = _num(row.get(f"m_lr_ratio_{n_from}")), _num(row.get(f"m_lr_ratio_{n_to}"))
+    if m_from is not None and m_to is not None:
+        low, high = sorted((m_from, m_to))
+        for threshold, what in ((SUPER_CATASTROPHIC_MASS_RATIO, "super-catastrophic"),
+                                (FLAT_HEMISPHERICAL_MASS_RATIO, "flat / hemispherical"),
+                                (MERGER_MASS_RATIO - BILOBED_MASS_TOLERANCE, "bilobed band")):
+            if low < threshold <= high:
+                causes.append(f"M_lr/M_target across {threshold:g} ({what})")
+    for axis in ("b_a", "c_a"):
+        a_from, a_to = _num(row.get(f"{axis}_{n_from}")), _num(row.get(f"{axis}_{n_to}"))
+        if a_from is not None and a_to is not None and \
+                min(a_from, a_to) < AXIS_RATIO_THRESHOLD <= max(a_from, a_to):
+            causes.append(f"{axis.replace('_', '/')} across {AXIS_RATIO_THRESHOLD:g}")
+    return ", ".join(causes) or "no threshold crossed"
+
+
+def _standing(now: str) -> str:
+    """"converged" -> "converged", "to N = 8000" -> "go on to N = 8000" (a count's words)."""
+    return "go on " + now if now.startswith("to N") else now
+
+
+def refinement_summary(atlas_rows, ladder=LADDER) -> str:
+    """The ``refined`` section: every point that the refinement took (or will take) above the
+    ladder's second rung, with its class, whether its bodies merged, M_lr/M_target, b/a and
+    c/a at each N run, what moved its class between successive N, and where it stands; and a
+    tally of those moves by cause. ``atlas_rows`` are rows of ``atlas.csv``."""
+    ladder = tuple(ladder)
+    above = {str(n) for n in ladder[2:]}
+    refined = [r for r in atlas_rows
+               if any(r.get(f"class_{n}") for n in ladder[2:])
+               or str(r.get("next_n") or "") in above or str(r.get("budget_stopped_n") or "") in above]
+    if not refined:
+        return f"No point has needed more than N = {ladder[1]} yet.\n"
+    lines = ["| v_imp (m/s) | theta (deg) | N run | class | bodies | M_lr/M_target | b/a | c/a | "
+             "what moved the class | now |", "|---|---|---|---|---|---|---|---|---|---|"]
+    tally, counts, n_moves = Counter(), Counter(), 0
+    for r in sorted(refined, key=lambda r: (float(r["v_imp"]), float(r["theta_imp"]))):
+        ns = [n for n in ladder if r.get(f"class_{n}")]
+
+        def ratio(value):       # a fourth digit where three would put it on a threshold
+            v = float(value)
+            near = any(round(v, 3) == t != v for t in (AXIS_RATIO_THRESHOLD, SUPER_CATASTROPHIC_MASS_RATIO,
+                                                      FLAT_HEMISPHERICAL_MASS_RATIO))
+            return f"{v:.4f}" if near else f"{v:.3f}"
+
+        def seq(key, fmt=lambda v: v):
+            return " → ".join(fmt(r.get(f"{key}_{n}")) for n in ns)
+
+        moves = []
+        for a, b in zip(ns, ns[1:]):
+            if r[f"class_{a}"] != r[f"class_{b}"]:
+                why = _moved_by(r, a, b)
+                moves.append(f"{a} → {b}: {why}")
+                n_moves += 1
+                tally.update(why.split(", "))
+        if r.get("converged") == "True":
+            now = "converged"
+        elif r.get("next_n"):
+            now = f"to N = {r['next_n']}"
+        elif r.get("budget_stopped_n"):
+            now = f"budget spent before N = {r['budget_stopped_n']}"
+        else:
+            now = "not converged"
+        counts[now] += 1
+        lines.append(
+            f"| {float(r['v_imp']):g} | {float(r['theta_imp']):g} | {', '.join(map(str, ns))} | "
+            f"{seq('class')} | "
+            f"{seq('hit_and_run', lambda v: 'hit-and-run' if _truthy(v) else 'merged')} | "
+            f"{seq('m_lr_ratio', ratio)} | {seq('b_a', ratio)} | {seq('c_a', ratio)} | "
+            f"{'; '.join(moves) or '-'} | {now} |")
+    head = (f"{len(refined)} points were taken above N = {ladder[1]} (their class moved between "
+            f"resolutions, or their outcome lies within the margins of a threshold): "
+            + ", ".join(f"{k} {_standing(what)}" for what, k in
+                        sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))) + ".")
+    if tally:
+        head += (f" Their class moved {n_moves} times between successive N; what moved it (a move "
+                 "can have several causes): " + "; ".join(f"{why} ({k})" for why, k in tally.most_common())
+                 + ".")
+    return head + "\n\n" + "\n".join(lines) + "\n"
 
 
 def early_stop_summary(rows) -> str:
@@ -381,6 +478,7 @@ def main(argv=None) -> int:
         text = splice(text, "summary", summary(_read(args.atlas), _read(args.changes), runs,
                                                ladder, remaining, budget))
         text = splice(text, "points", Path(args.points).read_text())
+        text = splice(text, "refined", refinement_summary(_read(args.atlas), ladder))
         text = splice(text, "earlystop", early_stop_summary(_read(args.early_stop)))
         text = splice(text, "conservation", conservation_summary(_read(args.conservation),
                                                                  outcomes_of))
