@@ -148,17 +148,17 @@ def test_refinement_summary_names_what_moved_each_refined_point():
         _atlas_row(350, 10, "False", "16000", n2000=("spherical", 0.516, 0.862, 0.743, 1),
                    n4000=("super-catastrophic", 0.309, 0.766, 0.554, 1),
                    n8000=("hemispherical", 0.834, 0.875, 0.69988, 0)),
-        # near a threshold at 2000 and 4000, waiting for 8000
-        _atlas_row(150, 35, "False", "8000", n2000=("hemispherical", 0.998, 0.758, 0.598, 1),
+        # b/a 0.69996 at 2000 (elongated), across 0.7 at 4000: waiting for 8000
+        _atlas_row(150, 35, "False", "8000", n2000=("elongated", 0.998, 0.69996, 0.598, 1),
                    n4000=("hemispherical", 0.990, 0.721, 0.581, 1)),
     ]
     text = readme_tables.refinement_summary(rows, ladder=(2000, 4000, 8000, 16000))
     lines = text.splitlines()
     assert lines[0].startswith("3 points were taken above N = 4000")
     assert "1 converged, 1 go on to N = 16000, 1 go on to N = 8000." in lines[0]
-    assert ("moved 3 times between successive N" in lines[0]
+    assert ("moved 4 times between successive N" in lines[0]
             and "M_lr/M_target across 0.4 (super-catastrophic) (2)" in lines[0]
-            and "the bodies merged (1)" in lines[0] and "b/a across 0.7 (1)" in lines[0]
+            and "the bodies merged (1)" in lines[0] and "b/a across 0.7 (2)" in lines[0]
             and "c/a across 0.7 (2)" in lines[0])
     table = [line for line in lines if line.startswith("| ") and line[2].isdigit()]
     assert [line.split(" | ")[0:2] for line in table] == [["| 75", "5"], ["| 150", "35"],
@@ -167,8 +167,8 @@ def test_refinement_summary_names_what_moved_each_refined_point():
                         "merged → merged | 2.000 → 2.000 → 2.000 | 0.673 → 0.704 → 0.721 | "
                         "0.672 → 0.701 → 0.720 | 2000 → 4000: b/a across 0.7, c/a across 0.7 | "
                         "converged |")
-    assert "| hit-and-run → hit-and-run | 0.998 → 0.990 |" in table[1]
-    assert table[1].endswith("| - | to N = 8000 |")
+    assert "| hit-and-run → hit-and-run | 0.998 → 0.990 | 0.69996 → 0.721 |" in table[1]
+    assert table[1].endswith("| 2000 → 4000: b/a across 0.7 | to N = 8000 |")
     # the fourth digit shows which side of 0.7 the c/a at 8000 lies
     assert "| 0.743 → 0.554 → 0.6999 |" in table[2]
     assert ("4000 → 8000: the bodies merged, M_lr/M_target across 0.4 (super-catastrophic) | "

@@ -220,11 +220,12 @@ def refinement_summary(atlas_rows, ladder=LADDER) -> str:
     for r in sorted(refined, key=lambda r: (float(r["v_imp"]), float(r["theta_imp"]))):
         ns = [n for n in ladder if r.get(f"class_{n}")]
 
-        def ratio(value):       # a fourth digit where three would put it on a threshold
-            v = float(value)
-            near = any(round(v, 3) == t != v for t in (AXIS_RATIO_THRESHOLD, SUPER_CATASTROPHIC_MASS_RATIO,
-                                                      FLAT_HEMISPHERICAL_MASS_RATIO))
-            return f"{v:.4f}" if near else f"{v:.3f}"
+        def ratio(value):       # more digits where three would put it on a threshold
+            v, digits = float(value), 3
+            while digits < 6 and any(round(v, digits) == t != v for t in (
+                    AXIS_RATIO_THRESHOLD, SUPER_CATASTROPHIC_MASS_RATIO, FLAT_HEMISPHERICAL_MASS_RATIO)):
+                digits += 1
+            return f"{v:.{digits}f}"
 
         def seq(key, fmt=lambda v: v):
             return " → ".join(fmt(r.get(f"{key}_{n}")) for n in ns)
