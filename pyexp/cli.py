@@ -1291,7 +1291,9 @@ def cmd_odds(args) -> int:
         with (out / "odds.csv").open("w") as f:
             f.write("part," + ",".join(f'"{r.label}"' for r in results) + "\n")
             for part in parts:
-                f.write(f'"{part}",' + ",".join(f"{r.probabilities.get(part, 0.0):.6g}"
+                # Shortest round-trip repr, not rounded: each column then sums to 1 as the
+                # computed probabilities do (6 significant digits lost up to ~4e-6 over a column).
+                f.write(f'"{part}",' + ",".join(repr(float(r.probabilities.get(part, 0.0)))
                                                  for r in results) + "\n")
         plots.odds_figure(results, out / "odds.png")
         v_edges = odds.cell_edges(sorted({k[0] for k in atlas}))
